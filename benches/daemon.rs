@@ -1,0 +1,2 @@
+//! Benchmarks of `daemon`.
+fn main() {}

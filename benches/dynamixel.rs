@@ -1,0 +1,2 @@
+//! Benchmarks of `dynamixel`.
+fn main() {}

@@ -1,0 +1,2 @@
+//! Benchmarks of `ident`.
+fn main() {}

@@ -1,0 +1,2 @@
+//! Benchmarks of `shaper`.
+fn main() {}

@@ -1,0 +1,81 @@
+//! The command line: one binary, `thirdarm`, with a subcommand per job (DESIGN.md section 4).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::cmd;
+
+/// thirdarm: shaped, vibration-free control of a wearable Dynamixel arm from OSC music software.
+///
+/// Frequencies are rad/s, angles rad and times s in every option and output.
+#[derive(Debug, Parser)]
+#[command(name = "thirdarm", version, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the daemon: OSC in, 1 kHz shaped control, Dynamixel bus out, MCAP log.
+    Run(cmd::run::Args),
+    /// Validate a configuration file; exit 0, or 2 with `file:line:col: message`.
+    CheckConfig(cmd::run::CheckConfigArgs),
+    /// Serve simulated MX-64(2.0) servos on a pseudo-terminal for any Protocol 2.0 tool.
+    Sim(cmd::sim::Args),
+    /// Bench tools for real Dynamixel servos: scan, ping, read, write, reboot, latency.
+    Dxl(cmd::dxl::Args),
+    /// Design and evaluate command shapers.
+    Shaper(cmd::shaper::Args),
+    /// Identify the arm's vibration model (wn, zeta) from MCAP logs.
+    Ident(cmd::ident::Args),
+}
+
+/// How a subcommand failed, which decides the exit code.
+#[derive(Debug)]
+pub enum CmdError {
+    /// The user's input is invalid (a value out of range, a bad file): exit 2.
+    Invalid(String),
+    /// The job itself failed (I/O, hardware): exit 1.
+    Failed(anyhow::Error),
+}
+
+impl From<anyhow::Error> for CmdError {
+    fn from(e: anyhow::Error) -> Self {
+        CmdError::Failed(e)
+    }
+}
+
+impl From<std::io::Error> for CmdError {
+    fn from(e: std::io::Error) -> Self {
+        CmdError::Failed(e.into())
+    }
+}
+
+/// What every subcommand returns.
+pub type CmdResult = Result<(), CmdError>;
+
+/// Parse the command line, run the subcommand, map its outcome to an exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(a) => cmd::run::run(a),
+        Command::CheckConfig(a) => cmd::run::check_config(a),
+        Command::Sim(a) => cmd::sim::run(a),
+        Command::Dxl(a) => cmd::dxl::run(a),
+        Command::Shaper(a) => cmd::shaper::run(a),
+        Command::Ident(a) => cmd::ident::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(CmdError::Invalid(msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Err(CmdError::Failed(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,7 @@
+//! One module per subcommand of the `thirdarm` binary; each has an `Args` (clap) and a `run`.
+
+pub mod dxl;
+pub mod ident;
+pub mod run;
+pub mod shaper;
+pub mod sim;

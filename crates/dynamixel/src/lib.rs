@@ -1,0 +1,2 @@
+//! Dynamixel Protocol 2.0.
+#![cfg_attr(not(feature = "std"), no_std)]

@@ -1,0 +1,1 @@
+//! Identification of wn and zeta from thirdarm logs.

@@ -1,0 +1,2 @@
+//! Command shaping for a lightly damped second-order mode.
+#![no_std]
