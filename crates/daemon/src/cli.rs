@@ -21,7 +21,7 @@ enum Command {
     /// Run the daemon: OSC in, 1 kHz shaped control, Dynamixel bus out, MCAP log.
     Run(cmd::run::Args),
     /// Validate a configuration file; exit 0, or 2 with `file:line:col: message`.
-    CheckConfig(cmd::run::CheckConfigArgs),
+    CheckConfig(cmd::check_config::Args),
     /// Serve simulated MX-64(2.0) servos on a pseudo-terminal for any Protocol 2.0 tool.
     Sim(cmd::sim::Args),
     /// Bench tools for real Dynamixel servos: scan, ping, read, write, reboot, latency.
@@ -61,7 +61,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => cmd::run::run(a),
-        Command::CheckConfig(a) => cmd::run::check_config(a),
+        Command::CheckConfig(a) => cmd::check_config::run(a),
         Command::Sim(a) => cmd::sim::run(a),
         Command::Dxl(a) => cmd::dxl::run(a),
         Command::Shaper(a) => cmd::shaper::run(a),

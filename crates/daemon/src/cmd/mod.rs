@@ -1,5 +1,6 @@
 //! One module per subcommand of the `thirdarm` binary; each has an `Args` (clap) and a `run`.
 
+pub mod check_config;
 pub mod dxl;
 pub mod ident;
 pub mod run;

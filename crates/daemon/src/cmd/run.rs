@@ -1,4 +1,4 @@
-//! `thirdarm run` and `thirdarm check-config`.
+//! `thirdarm run`.
 
 use crate::cli::{CmdError, CmdResult};
 
@@ -6,16 +6,7 @@ use crate::cli::{CmdError, CmdResult};
 #[derive(Debug, clap::Args)]
 pub struct Args {}
 
-/// Arguments of `thirdarm check-config`.
-#[derive(Debug, clap::Args)]
-pub struct CheckConfigArgs {}
-
 /// Run the daemon.
 pub fn run(_args: Args) -> CmdResult {
     Err(CmdError::Invalid("`thirdarm run` is not available in this build yet".into()))
-}
-
-/// Validate a configuration file.
-pub fn check_config(_args: CheckConfigArgs) -> CmdResult {
-    Err(CmdError::Invalid("`thirdarm check-config` is not available in this build yet".into()))
 }
