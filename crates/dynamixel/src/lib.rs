@@ -1,2 +1,35 @@
-//! Dynamixel Protocol 2.0.
+//! Dynamixel Protocol 2.0 for the thirdarm: a byte-exact, sans-IO codec, the MX-64(2.0) control
+//! table, and (with the `std` feature) a serial transport and a simulated servo bus.
+//!
+//! The codec is shared by the host side and the simulated servos, so both speak exactly the same
+//! bytes. Encoding writes into a caller's buffer and never allocates: the daemon encodes a sync
+//! write every millisecond.
+//!
+//! - [`packet`]: the wire layout, a never-panicking [`packet::Packet`] view and a stuffing
+//!   [`packet::PacketWriter`].
+//! - [`instruction`] / [`status`]: typed packets parsed from and emitted into bytes.
+//! - [`decoder`]: a streaming, bounded-memory decoder that resynchronises after garbage.
+//! - [`fast_read`]: fast sync/bulk read replies split into per-servo blocks.
+//! - [`table`]: MX-64(2.0) registers and unit conversions.
 #![cfg_attr(not(feature = "std"), no_std)]
+
+pub mod crc;
+pub mod decoder;
+mod error;
+pub mod fast_read;
+pub mod instruction;
+pub mod packet;
+pub mod status;
+pub mod stuffing;
+pub mod table;
+
+#[cfg(feature = "std")]
+pub mod sim;
+#[cfg(feature = "std")]
+pub mod transport;
+
+pub use decoder::{Decoder, Frame};
+pub use error::Error;
+pub use instruction::{Instruction, InstructionPacket};
+pub use packet::{Packet, PacketWriter, BROADCAST_ID};
+pub use status::{ErrorField, ErrorNumber, Status};

@@ -1,1 +1,24 @@
-//! Identification of wn and zeta from thirdarm logs.
+//! Identification of a lightly damped mode (wn, zeta) from thirdarm's MCAP logs, with honest
+//! uncertainty, and the shaper that covers it.
+//!
+//! The chain: [`read`] a log (finished or cut short) into per-joint series, [`segment`] it into
+//! forced and free ringing windows, fit each with an [`estimate`] method, combine them with their
+//! [`uncertainty`], and [`recommend`] a shaper.
+
+pub mod error;
+pub mod estimate;
+pub mod extrema;
+pub mod identify;
+pub mod linreg;
+pub mod logdec;
+pub mod logformat;
+pub mod nls;
+pub mod read;
+pub mod recommend;
+pub mod segment;
+pub mod spectrum;
+pub mod synth;
+pub mod uncertainty;
+
+pub use error::IdentError;
+pub use identify::{identify, Identification};

@@ -1,12 +1,103 @@
-//! `thirdarm check-config`.
+//! `thirdarm check-config FILE`: validate a configuration without starting anything.
+//!
+//! Exit 0 with a short summary on stdout, or exit 2 with `file:line:col: message` on stderr, so
+//! that editors and CI can jump to the offending value.
 
-use crate::cli::{CmdError, CmdResult};
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use crate::cli::CmdResult;
+use crate::config::{BusPort, Config, ConfigError};
 
 /// Arguments of `thirdarm check-config`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The TOML configuration file to validate.
+    pub file: PathBuf,
+}
 
 /// Validate a configuration file.
-pub fn run(_args: Args) -> CmdResult {
-    Err(CmdError::Invalid("`thirdarm check-config` is not available in this build yet".into()))
+pub fn run(args: Args) -> CmdResult {
+    match check(&args) {
+        Ok(summary) => {
+            print!("{summary}");
+            Ok(())
+        }
+        Err(e) => {
+            // The diagnostic is the whole message, compiler style; `CmdError::Invalid` would
+            // prefix it with "error: ", so report here and exit with the same code (2).
+            eprintln!("{e}");
+            std::process::exit(2)
+        }
+    }
+}
+
+/// Load and validate the file; on success, a summary of what it configures.
+pub fn check(args: &Args) -> Result<String, ConfigError> {
+    Config::load(&args.file).map(|cfg| summary(&args.file.display().to_string(), &cfg))
+}
+
+/// A few lines saying what a valid config sets up.
+fn summary(origin: &str, cfg: &Config) -> String {
+    let port = match &cfg.bus.port {
+        BusPort::Sim => "the simulated bus".to_owned(),
+        BusPort::Device(p) => p.display().to_string(),
+    };
+    let b = cfg.bus_load().budget();
+    let mut s = format!("{origin}: ok\n");
+    let _ = writeln!(
+        s,
+        "bus: {port} at {} baud; {:.0} us of the {:.0} us tick used on average (limit {:.0} us)",
+        cfg.bus.baud, b.mean_us, b.tick_us, b.allowed_us
+    );
+    let _ = writeln!(
+        s,
+        "loop: {} Hz, state {} Hz; osc: {} -> {}",
+        cfg.control_loop.rate_hz, cfg.control_loop.state_hz, cfg.osc.listen, cfg.osc.reply
+    );
+    for j in &cfg.joints {
+        let shaper = match &j.shaper {
+            Some(sh) => format!(
+                "{} wn {} rad/s zeta {}{}",
+                sh.kind,
+                sh.wn,
+                sh.zeta,
+                if sh.enabled { "" } else { " (off)" }
+            ),
+            None => "unshaped".to_owned(),
+        };
+        let _ = writeln!(
+            s,
+            "joint {} (id {}): [{}, {}] rad, {} rad/s, {}",
+            j.name, j.id, j.min, j.max, j.max_velocity, shaper
+        );
+    }
+    let notes: Vec<String> = cfg.notes.iter().map(|n| n.note.to_string()).collect();
+    let _ = writeln!(s, "notes: {}", if notes.is_empty() { "none".into() } else { notes.join(", ") });
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_names_every_joint_and_the_budget() {
+        let s = summary("sim", &Config::builtin_sim());
+        assert!(s.starts_with("sim: ok\n"), "{s}");
+        for name in ["shoulder (id 1)", "elbow (id 2)", "wrist (id 3)", "stick (id 4)", "zvd wn 9.62"] {
+            assert!(s.contains(name), "{name} missing: {s}");
+        }
+        assert!(s.contains("notes: 38, 42, 46, 49, 51"), "{s}");
+        assert!(s.contains("us of the 1000 us tick"), "{s}");
+    }
+
+    #[test]
+    fn check_reports_the_file_position() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("a.toml");
+        std::fs::write(&file, "[bus]\nport = \"sim\"\nbogus = 1\n").unwrap();
+        let e = check(&Args { file: file.clone() }).unwrap_err();
+        assert_eq!(e.to_string().split(": ").next().unwrap(), format!("{}:3:1", file.display()));
+    }
 }

@@ -1,12 +1,190 @@
-//! `thirdarm run`.
+//! `thirdarm run`: the daemon, on hardware or on the simulated arm, until SIGTERM/SIGINT.
+//!
+//! Under systemd (`Type=notify`) it reports readiness once the control loop ticks, and feeds the
+//! watchdog only while ticks advance, so a stalled loop gets the service restarted.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use crate::cli::{CmdError, CmdResult};
+use crate::config::Config;
+use crate::daemon::{Daemon, Finished, Options};
 
 /// Arguments of `thirdarm run`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+#[command(after_help = "Examples:\n  \
+    thirdarm run --sim                      simulated 3rdArm, built-in config, OSC on 127.0.0.1:7400\n  \
+    thirdarm run --config /etc/thirdarm/thirdarm.toml\n\n\
+    Send it OSC, e.g. `oscsend localhost 7400 /arm/shoulder/angle f 1.0`. SIGINT/SIGTERM moves the\n\
+    arm to its rest pose, switches torque off (safety.torque_off_on_exit) and finishes the MCAP log.")]
+pub struct Args {
+    /// Configuration file (TOML). Required on hardware; with --sim the built-in 3rdArm config
+    /// (4 joints, ZVD on the shoulder) is used when omitted.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Run on the simulated arm: MX-64(2.0) servos on a pseudo-terminal, reached through the same
+    /// serial code as hardware, the shoulder on an elastic mount (sim.mount_wn, sim.mount_zeta).
+    #[arg(long)]
+    sim: bool,
+    /// With --sim: where to put the simulator's pty link (default: a temporary path).
+    #[arg(long, value_name = "PATH", requires = "sim")]
+    sim_link: Option<PathBuf>,
+    /// Override log.dir: where the MCAP files go.
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
+    /// Override osc.listen (e.g. 127.0.0.1:0 for any free port; the address is printed).
+    #[arg(long, value_name = "ADDR")]
+    listen: Option<SocketAddr>,
+    /// Override osc.reply: where errors, played notes and telemetry go.
+    #[arg(long, value_name = "ADDR")]
+    reply: Option<SocketAddr>,
+    /// Stop by itself after this many seconds (measurements, demos).
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// Do not ask for SCHED_FIFO / locked memory.
+    #[arg(long)]
+    no_realtime: bool,
+    /// At exit, write the loop-statistics report (ticks, overruns, jitter) as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    report_json: Option<PathBuf>,
+}
 
 /// Run the daemon.
-pub fn run(_args: Args) -> CmdResult {
-    Err(CmdError::Invalid("`thirdarm run` is not available in this build yet".into()))
+pub fn run(args: Args) -> CmdResult {
+    let mut cfg = match &args.config {
+        Some(path) => Config::load(path).map_err(|e| CmdError::Invalid(e.to_string()))?,
+        None if args.sim => Config::builtin_sim(),
+        None => {
+            return Err(CmdError::Invalid(
+                "no configuration: give --config FILE (see config/thirdarm.toml), or --sim for the \
+                 simulated arm"
+                    .into(),
+            ))
+        }
+    };
+    if let Some(d) = args.log_dir {
+        cfg.log.dir = d;
+    }
+    if let Some(a) = args.listen {
+        cfg.osc.listen = a;
+    }
+    if let Some(a) = args.reply {
+        cfg.osc.reply = a;
+    }
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(CmdError::Invalid(format!(
+                "--duration {d} is not a positive number of seconds"
+            )));
+        }
+    }
+    crate::cli::init_tracing();
+
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let daemon = Daemon::start(
+        cfg,
+        Options {
+            sim_link: args.sim_link,
+            sim: args.sim,
+            no_realtime: args.no_realtime,
+        },
+    )?;
+    tracing::info!(
+        "thirdarm running: OSC on {}, replies to {}, log {}",
+        daemon.osc_addr().map_or("-".into(), |a| a.to_string()),
+        daemon.config().osc.reply,
+        daemon
+            .log_file()
+            .map_or("(not logging)".into(), |p| p.display().to_string()),
+    );
+    let finished = supervise(daemon, &stop, args.duration.map(Duration::from_secs_f64));
+    report(&finished, args.report_json.as_deref())?;
+    Ok(())
+}
+
+/// Wait for a signal or the duration while feeding systemd; then shut down.
+fn supervise(daemon: Daemon, stop: &AtomicBool, duration: Option<Duration>) -> Finished {
+    let started = Instant::now();
+    let watchdog = systemd_watchdog();
+    let mut ready = false;
+    let mut last_ticks = 0;
+    let mut last_feed = Instant::now();
+    while !stop.load(Ordering::Relaxed)
+        && !daemon.control_finished()
+        && duration.is_none_or(|d| started.elapsed() < d)
+    {
+        std::thread::sleep(Duration::from_millis(50));
+        let ticks = daemon.ticks();
+        if !ready && ticks > 0 {
+            ready = true;
+            let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
+        }
+        if let Some(every) = watchdog {
+            if ticks > last_ticks && last_feed.elapsed() >= every {
+                let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
+                last_feed = Instant::now();
+            }
+        }
+        last_ticks = ticks;
+    }
+    let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
+    tracing::info!("stopping: moving to the rest pose");
+    daemon.shutdown()
+}
+
+/// Half the systemd watchdog period, when the service has one.
+fn systemd_watchdog() -> Option<Duration> {
+    let mut usec = 0;
+    if sd_notify::watchdog_enabled(false, &mut usec) {
+        Some(Duration::from_micros(usec / 2))
+    } else {
+        None
+    }
+}
+
+fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let r = &f.report;
+    let j = &r.jitter;
+    eprintln!(
+        "loop: {} ticks in {:.1} s, {} overruns; wake-up jitter p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; \
+         bus errors {}, timeouts {}; OSC received {}, rejected {}",
+        r.ticks,
+        f.ran_for.as_secs_f64(),
+        r.overruns,
+        j.p50_us,
+        j.p99_us,
+        j.p999_us,
+        j.max_us,
+        r.bus_errors,
+        r.timeouts,
+        f.osc.received,
+        f.osc.rejected
+    );
+    for p in &f.logs {
+        eprintln!("log: {}", p.display());
+    }
+    if let Some(path) = json {
+        let v = serde_json::json!({
+            "ticks": r.ticks,
+            "seconds": f.ran_for.as_secs_f64(),
+            "overruns": r.overruns,
+            "jitter_p50_us": j.p50_us,
+            "jitter_p99_us": j.p99_us,
+            "jitter_p999_us": j.p999_us,
+            "jitter_max_us": j.max_us,
+            "bus_errors": r.bus_errors,
+            "timeouts": r.timeouts,
+            "osc_received": f.osc.received,
+            "osc_rejected": f.osc.rejected,
+            "logs": f.logs,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&v)?)?;
+    }
+    Ok(())
 }

@@ -1,0 +1,295 @@
+//! The daemon's configuration (DESIGN.md section 7): TOML in, a validated [`Config`] out.
+//!
+//! Every key is checked (unknown keys are errors), every value range-checked, and every error
+//! points at the offending value as `file:line:col: message`, naming the allowed range or the fix.
+//! The file layer ([`raw`]) keeps spans; the validated [`Config`] has plain fields in the units of
+//! the whole project (rad, rad/s, s unless a field's name says otherwise: `_hz`, `_ms`, `_us`).
+
+mod budget;
+mod error;
+mod raw;
+mod shaping;
+mod validate;
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+pub use budget::{BusBudget, BusLoad, BUDGET_FRACTION, SERVO_BAUDS, STATE_BYTES, TURNAROUND_US};
+pub use error::ConfigError;
+pub use shaping::{design, uses_vtol, ParamError, WN_MAX, WN_MIN};
+pub use shaper::{Impulses, ShaperType, DEFAULT_VTOL};
+
+/// Most joints a config may have, so that the control thread can keep per-joint state in
+/// fixed-size arrays.
+pub const MAX_JOINTS: usize = 16;
+
+/// The built-in configuration of `thirdarm run --sim` without `--config`: the 3rdArm's 4 joints.
+pub const BUILTIN_SIM_TOML: &str = include_str!("builtin_sim.toml");
+
+/// The position of a joint in [`Config::joints`]: only a validated config hands these out, so a
+/// `JointIndex` always names an existing joint of the config it came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(transparent)]
+pub struct JointIndex(u8);
+
+impl JointIndex {
+    /// Index into [`Config::joints`] (and into any per-joint array sized by it).
+    pub fn get(self) -> usize {
+        usize::from(self.0)
+    }
+
+    /// Only the config (and the crate's own tests) makes indices; `i < MAX_JOINTS` by construction.
+    pub(crate) fn new(i: usize) -> Self {
+        debug_assert!(i < MAX_JOINTS);
+        JointIndex(i as u8)
+    }
+}
+
+/// The position of a note mapping in [`Config::notes`], handed out by [`Config::note_index`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(transparent)]
+pub struct NoteIndex(u8);
+
+impl NoteIndex {
+    /// Index into [`Config::notes`].
+    pub fn get(self) -> usize {
+        usize::from(self.0)
+    }
+}
+
+/// The whole validated configuration.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Config {
+    /// The serial bus to the servos.
+    pub bus: BusConfig,
+    /// Control and state rates (`[loop]` in the file).
+    #[serde(rename = "loop")]
+    pub control_loop: LoopConfig,
+    /// The OSC server and its replies.
+    pub osc: OscConfig,
+    /// The MCAP log.
+    pub log: LogConfig,
+    /// The joints, in file order; a [`JointIndex`] indexes this (`[[joint]]` in the file).
+    pub joints: Vec<Joint>,
+    /// The note map, in file order (`[[note]]` in the file).
+    pub notes: Vec<Note>,
+    /// The simulated arm of `--sim`.
+    pub sim: SimConfig,
+    /// What keeps the wearer safe when the daemon stops or stalls.
+    pub safety: SafetyConfig,
+}
+
+/// Where the servos are.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BusPort {
+    /// The simulated bus behind a pseudo-terminal (`port = "sim"`).
+    Sim,
+    /// A serial device such as `/dev/ttyUSB0`.
+    Device(PathBuf),
+}
+
+impl Serialize for BusPort {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            BusPort::Sim => s.serialize_str("sim"),
+            BusPort::Device(p) => p.serialize(s),
+        }
+    }
+}
+
+/// `[bus]`: the serial link and the servos' timing, which the bus-time budget is computed from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BusConfig {
+    /// Serial device, or the simulator.
+    pub port: BusPort,
+    /// Baud rate (bit/s), one of [`SERVO_BAUDS`]; default 1000000.
+    pub baud: u32,
+    /// The servos' Return Delay Time (us, 2 us steps, 0..=508); default 500, the factory value.
+    pub return_delay_us: u32,
+    /// Extra time per read round trip for the USB-serial adapter (us, 0..=20000); default 1000.
+    pub usb_allowance_us: u32,
+}
+
+/// `[loop]`: the control loop's rates.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoopConfig {
+    /// Control rate (Hz, 50..=2000): one sync write of goal positions per tick; default 1000.
+    pub rate_hz: u32,
+    /// State rate (Hz): one sync read every `rate_hz / state_hz` ticks; divides `rate_hz`;
+    /// default 200.
+    pub state_hz: u32,
+}
+
+impl LoopConfig {
+    /// Control ticks between two state reads.
+    pub fn ticks_per_state(&self) -> u32 {
+        self.rate_hz / self.state_hz
+    }
+}
+
+/// `[osc]`: the OSC server.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OscConfig {
+    /// UDP address the server listens on; default 127.0.0.1:7400.
+    pub listen: SocketAddr,
+    /// UDP address replies and telemetry go to; default 127.0.0.1:7401.
+    pub reply: SocketAddr,
+    /// Telemetry rate (Hz, 0..=1000, at most `loop.rate_hz`; 0 = off); default 50.
+    pub telemetry_hz: u32,
+    /// How far ahead a timetag may schedule (s, (0, 3600]); later ones are refused; default 60.
+    pub max_ahead_s: f64,
+}
+
+/// `[log]`: the MCAP recorder.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LogConfig {
+    /// Directory of the MCAP files (relative to the working directory unless absolute);
+    /// default `logs`.
+    pub dir: PathBuf,
+    /// Longest time data may sit unflushed (ms, 10..=10000); default 500.
+    pub flush_ms: u32,
+    /// Start a new file past this size (MB, 1..=1048576); default 1024.
+    pub rotate_mb: u32,
+}
+
+/// One `[[joint]]`: a servo and how it may move.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Joint {
+    /// Name used in OSC addresses and log topics (`[a-z][a-z0-9_]*`, at most 32 characters).
+    pub name: String,
+    /// Dynamixel ID (0..=252), unique on the bus.
+    pub id: u8,
+    /// Lower hard limit (rad, >= -pi).
+    pub min: f64,
+    /// Upper hard limit (rad, <= pi, > min).
+    pub max: f64,
+    /// Ramp velocity of a move when the message names none (rad/s, (0, 10.4]).
+    pub max_velocity: f64,
+    /// Rest pose (rad, within the limits); default 0.
+    pub rest: f64,
+    /// The command shaper; `None` = this joint is never shaped.
+    pub shaper: Option<ShaperConfig>,
+}
+
+impl Joint {
+    /// Whether `angle` is within the joint's hard limits.
+    pub fn contains(&self, angle: f64) -> bool {
+        angle >= self.min && angle <= self.max
+    }
+}
+
+/// A joint's command shaper.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ShaperConfig {
+    /// The design (`type` in the file).
+    #[serde(rename = "type", serialize_with = "shaping::serialize_kind")]
+    pub kind: ShaperType,
+    /// Design natural frequency (rad/s).
+    pub wn: f64,
+    /// Design damping ratio.
+    pub zeta: f64,
+    /// Residual vibration tolerance of the EI family (fraction); [`DEFAULT_VTOL`] when not given.
+    pub vtol: f64,
+    /// Whether shaping is on at start; default true.
+    pub enabled: bool,
+    /// The designed impulses, so that nothing downstream designs again or fails.
+    #[serde(skip)]
+    pub impulses: Impulses,
+}
+
+/// One `[[note]]`: what a MIDI note does.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Note {
+    /// MIDI note number (0..=127), unique in the map.
+    pub note: u8,
+    /// Joints to move before the strike, with their angles (rad), sorted by joint.
+    pub pose: Vec<(JointIndex, f64)>,
+    /// The strike, if the note hits something.
+    pub strike: Option<Strike>,
+}
+
+/// A strike: a joint goes down to an angle, holds, and comes back.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Strike {
+    /// The striking joint.
+    pub joint: JointIndex,
+    /// Angle at impact (rad, within the joint's limits).
+    pub down: f64,
+    /// Time held down before returning (ms, 1..=2000); default 40.
+    pub hold_ms: u32,
+}
+
+/// `[sim]`: the simulated elastic mount of `--sim`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimConfig {
+    /// Natural frequency of the mount (rad/s, (0, 1000]); default 9.62 (the paper's forced fit).
+    pub mount_wn: f64,
+    /// Damping ratio of the mount ([0, 1)); default 0.094.
+    pub mount_zeta: f64,
+    /// The joint on the mount; default `shoulder` if there is one, else the first joint.
+    pub mount_joint: JointIndex,
+}
+
+/// `[safety]`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SafetyConfig {
+    /// Switch torque off after the exit move to the rest pose; default true.
+    pub torque_off_on_exit: bool,
+    /// The servos' Bus Watchdog (ms, 20..=2540 in 20 ms steps, above the tick); default 100.
+    pub bus_watchdog_ms: u32,
+}
+
+impl Config {
+    /// Read and validate a config file; errors are `path:line:col: message`.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::whole_file(&origin, format!("cannot read the config: {e}")))?;
+        Config::parse(&text, &origin)
+    }
+
+    /// Validate config text; `origin` names it in errors (a file name).
+    pub fn parse(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        validate::parse(text, origin)
+    }
+
+    /// The built-in configuration of `thirdarm run --sim`: the 3rdArm's shoulder (ID 1, ZVD at
+    /// wn 9.62, zeta 0.1), elbow (2), wrist (3) and stick (4), a drum note map, `bus.port = "sim"`.
+    pub fn builtin_sim() -> Config {
+        match Config::parse(BUILTIN_SIM_TOML, "<builtin sim config>") {
+            Ok(cfg) => cfg,
+            // The text is a constant checked by a unit test; reaching this is a build defect.
+            Err(e) => unreachable!("the built-in config is invalid: {e}"),
+        }
+    }
+
+    /// The joint called `name`.
+    pub fn joint_index(&self, name: &str) -> Option<JointIndex> {
+        self.joints.iter().position(|j| j.name == name).map(JointIndex::new)
+    }
+
+    /// The joint at `index`.
+    pub fn joint(&self, index: JointIndex) -> &Joint {
+        &self.joints[index.get()]
+    }
+
+    /// The mapping of MIDI note `note`.
+    pub fn note_index(&self, note: u8) -> Option<NoteIndex> {
+        self.notes.iter().position(|n| n.note == note).map(|i| NoteIndex(i as u8))
+    }
+
+    /// The bus load this config puts on the bus, for the budget check and the control thread's
+    /// deadlines.
+    pub fn bus_load(&self) -> BusLoad {
+        BusLoad {
+            baud: self.bus.baud,
+            servos: self.joints.len() as u32,
+            rate_hz: self.control_loop.rate_hz,
+            state_hz: self.control_loop.state_hz,
+            return_delay_us: self.bus.return_delay_us,
+            usb_allowance_us: self.bus.usb_allowance_us,
+        }
+    }
+}

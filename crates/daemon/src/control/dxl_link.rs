@@ -1,0 +1,191 @@
+//! [`ServoLink`] over the Dynamixel transport: the same code drives a U2D2 on hardware and the
+//! simulator's pseudo-terminal under `--sim`.
+
+use dynamixel::table::{self, mx64};
+use dynamixel::transport::{Ack, Bus, BusError, ReplyError};
+
+use super::link::{LinkError, ServoLink, ServoReading};
+
+/// First register of the state block read at the state rate: Present Current (126) ..= Present
+/// Temperature (146), one contiguous sync read.
+pub const STATE_ADDRESS: u16 = mx64::PRESENT_CURRENT.address;
+/// Length of the state block, bytes.
+pub const STATE_LEN: u16 = mx64::PRESENT_TEMPERATURE.end() - STATE_ADDRESS;
+
+/// Most servos read in one sync read.
+const MAX_SERVOS: usize = crate::config::MAX_JOINTS;
+
+/// The Dynamixel bus as the control thread's [`ServoLink`].
+pub struct DxlLink {
+    bus: Bus,
+    data: [u8; STATE_LEN as usize * MAX_SERVOS],
+    acks: [Result<Ack, ReplyError>; MAX_SERVOS],
+}
+
+impl DxlLink {
+    /// Wrap an open bus.
+    pub fn new(bus: Bus) -> Self {
+        Self {
+            bus,
+            data: [0; STATE_LEN as usize * MAX_SERVOS],
+            acks: [Ok(Ack::default()); MAX_SERVOS],
+        }
+    }
+}
+
+fn link_error(e: &BusError) -> LinkError {
+    match e {
+        BusError::Disconnected { .. } | BusError::Open { .. } => LinkError::Disconnected,
+        BusError::Reply {
+            error: ReplyError::Timeout(_),
+            ..
+        } => LinkError::Timeout,
+        BusError::Reply { .. } | BusError::Encode(_) => LinkError::BadReply,
+    }
+}
+
+fn reply_error(e: &ReplyError) -> LinkError {
+    match e {
+        ReplyError::Timeout(_) => LinkError::Timeout,
+        _ => LinkError::BadReply,
+    }
+}
+
+/// Decode one servo's state block.
+pub fn decode_state(block: &[u8], alert: bool) -> ServoReading {
+    let field = |r: &table::Register| {
+        let a = usize::from(r.address - STATE_ADDRESS);
+        r.decode(&block[a..a + usize::from(r.size)]).unwrap_or(0)
+    };
+    ServoReading {
+        position: table::ticks_to_rad(field(&mx64::PRESENT_POSITION) as i32),
+        velocity: table::velocity_to_rad_s(field(&mx64::PRESENT_VELOCITY) as i32),
+        current: table::current_to_ampere(field(&mx64::PRESENT_CURRENT) as i16),
+        voltage: table::voltage_to_volt(field(&mx64::PRESENT_INPUT_VOLTAGE) as u16),
+        temperature: table::temperature_to_celsius(field(&mx64::PRESENT_TEMPERATURE) as u8),
+        alert,
+    }
+}
+
+impl ServoLink for DxlLink {
+    fn write_goals(&mut self, goals: &[(u8, i32)]) -> Result<(), LinkError> {
+        let mut values = [(0u8, 0u32); MAX_SERVOS];
+        for (v, &(id, g)) in values.iter_mut().zip(goals) {
+            *v = (id, g as u32);
+        }
+        self.bus
+            .sync_write_u32(mx64::GOAL_POSITION.address, &values[..goals.len()])
+            .map_err(|e| link_error(&e))
+    }
+
+    fn read_states(
+        &mut self,
+        ids: &[u8],
+        out: &mut [Result<ServoReading, LinkError>],
+    ) -> Result<(), LinkError> {
+        let n = ids.len();
+        let len = usize::from(STATE_LEN);
+        self.bus
+            .sync_read_into(
+                STATE_ADDRESS,
+                STATE_LEN,
+                ids,
+                &mut self.data[..n * len],
+                &mut self.acks[..n],
+            )
+            .map_err(|e| link_error(&e))?;
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            *o = match &self.acks[i] {
+                Ok(ack) => Ok(decode_state(&self.data[i * len..(i + 1) * len], ack.alert)),
+                Err(e) => Err(reply_error(e)),
+            };
+        }
+        Ok(())
+    }
+
+    fn read_hardware_error(&mut self, id: u8) -> Result<u8, LinkError> {
+        let mut b = [0u8; 1];
+        self.bus
+            .read(id, mx64::HARDWARE_ERROR_STATUS.address, &mut b)
+            .map_err(|e| link_error(&e))?;
+        Ok(b[0])
+    }
+
+    fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), LinkError> {
+        let v = [u8::from(on)];
+        let mut blocks = [(0u8, &v[..]); MAX_SERVOS];
+        for (b, &id) in blocks.iter_mut().zip(ids) {
+            b.0 = id;
+        }
+        self.bus
+            .sync_write(mx64::TORQUE_ENABLE.address, 1, &blocks[..ids.len()])
+            .map_err(|e| link_error(&e))
+    }
+
+    fn set_watchdog(&mut self, ids: &[u8], ms: u32) -> Result<(), LinkError> {
+        let v = [(ms / 20).min(127) as u8];
+        let mut blocks = [(0u8, &v[..]); MAX_SERVOS];
+        for (b, &id) in blocks.iter_mut().zip(ids) {
+            b.0 = id;
+        }
+        self.bus
+            .sync_write(mx64::BUS_WATCHDOG.address, 1, &blocks[..ids.len()])
+            .map_err(|e| link_error(&e))
+    }
+
+    fn position_limits(&mut self, id: u8) -> Result<(f64, f64), LinkError> {
+        // Max (48) and Min (52) Position Limit are adjacent: one read.
+        let mut b = [0u8; 8];
+        self.bus
+            .read(id, mx64::MAX_POSITION_LIMIT.address, &mut b)
+            .map_err(|e| link_error(&e))?;
+        let max = mx64::MAX_POSITION_LIMIT.decode(&b[..4]).unwrap_or(4095) as i32;
+        let min = mx64::MIN_POSITION_LIMIT.decode(&b[4..]).unwrap_or(0) as i32;
+        Ok((table::ticks_to_rad(min), table::ticks_to_rad(max)))
+    }
+
+    fn reopen(&mut self) -> Result<(), LinkError> {
+        self.bus.reopen().map_err(|e| link_error(&e))
+    }
+
+    fn read_time_us(&self, servos: usize) -> f64 {
+        // Instruction 14 + N bytes; per servo a status packet of 11 + data bytes.
+        let d = self
+            .bus
+            .deadline(14 + servos, servos, 11 + usize::from(STATE_LEN));
+        d.as_secs_f64() * 1e6 - self.bus.timing().usb_allowance.as_secs_f64() * 1e6
+    }
+
+    fn write_time_us(&self, servos: usize) -> f64 {
+        dynamixel::transport::wire_time(14 + 5 * servos, self.bus.baud()).as_secs_f64() * 1e6
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_block_spans_current_to_temperature() {
+        assert_eq!(STATE_ADDRESS, 126);
+        assert_eq!(STATE_LEN, 21);
+        assert_eq!(usize::from(STATE_LEN), crate::config::STATE_BYTES as usize);
+    }
+
+    #[test]
+    fn decodes_a_state_block() {
+        let mut b = [0u8; 21];
+        b[0..2].copy_from_slice(&(-10i16).to_le_bytes()); // current
+        b[2..6].copy_from_slice(&(100i32).to_le_bytes()); // velocity
+        b[6..10].copy_from_slice(&(3072i32).to_le_bytes()); // position: +90 deg
+        b[18..20].copy_from_slice(&(121u16).to_le_bytes()); // 12.1 V
+        b[20] = 41;
+        let r = decode_state(&b, true);
+        assert!((r.position - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!((r.velocity - 100.0 * 0.229 * std::f64::consts::TAU / 60.0).abs() < 1e-9);
+        assert!((r.current + 0.0336).abs() < 1e-12);
+        assert!((r.voltage - 12.1).abs() < 1e-12);
+        assert_eq!(r.temperature, 41.0);
+        assert!(r.alert);
+    }
+}

@@ -1,0 +1,328 @@
+//! The daemon assembled: logger, (simulated) bus, control thread, OSC server, in that order, and
+//! taken down in reverse. `thirdarm run` is this plus signals and systemd; tests start it in
+//! process.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, OnceLock};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use dynamixel::transport::{Bus, Timing};
+
+use crate::command::{Command, Timed};
+use crate::config::{BusPort, Config, JointIndex};
+use crate::control::core::ControlCore;
+use crate::control::dxl_link::DxlLink;
+use crate::control::thread::{BusRequests, ControlLoop, LoopParams, LoopShared, RunReport};
+use crate::logger::record::{Fault, RtEvent};
+use crate::logger::{LogCounters, Logger, LoggerConfig, Notice};
+use crate::osc::{self, OscHandle, Replier};
+use crate::simarm::{self, SimArm};
+use crate::telemetry::Telemetry;
+
+/// Capacity of the OSC -> control command queue.
+pub const COMMAND_QUEUE: usize = 1024;
+/// Capacity of the control -> logger record queue: over 10 s of 4 joints at 1 kHz.
+pub const RECORD_QUEUE: usize = 1 << 16;
+/// SCHED_FIFO priority the control thread asks for.
+pub const RT_PRIORITY: i32 = 80;
+
+/// How to start.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// Run on the simulated arm; the pty link goes here (a fresh temporary path when `None`).
+    pub sim_link: Option<PathBuf>,
+    /// Force the simulator even if the config names a device.
+    pub sim: bool,
+    /// Do not ask for SCHED_FIFO (tests on a shared machine).
+    pub no_realtime: bool,
+}
+
+/// A running daemon.
+pub struct Daemon {
+    cfg: Arc<Config>,
+    shared: Arc<LoopShared>,
+    control: Option<JoinHandle<RunReport>>,
+    osc: Option<OscHandle>,
+    logger: Option<Logger>,
+    sim: Option<SimArm>,
+    sim_dir: Option<tempfile::TempDir>,
+    started: Instant,
+}
+
+/// What a finished run leaves.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    /// The loop's timing.
+    pub report: RunReport,
+    /// The MCAP files written.
+    pub logs: Vec<PathBuf>,
+    /// How long it ran.
+    pub ran_for: Duration,
+    /// OSC messages received, accepted, rejected.
+    pub osc: osc::OscStats,
+}
+
+impl Daemon {
+    /// Start everything; returns once the control thread runs.
+    pub fn start(cfg: Config, opts: Options) -> anyhow::Result<Daemon> {
+        let cfg = Arc::new(cfg);
+        let use_sim = opts.sim || cfg.bus.port == BusPort::Sim;
+        let (records_tx, records_rx) = rtrb::RingBuffer::new(RECORD_QUEUE);
+        let (commands_tx, commands_rx) = rtrb::RingBuffer::<Timed<Command>>::new(COMMAND_QUEUE);
+        let shared = Arc::new(LoopShared::default());
+
+        // The logger reports through OSC once the server exists.
+        let replier: Arc<OnceLock<Replier>> = Arc::new(OnceLock::new());
+        let counters = Arc::new(LogCounters {
+            dropped: shared.log_dropped.clone(),
+            ..LogCounters::default()
+        });
+        let logger = {
+            let replier = replier.clone();
+            Logger::spawn(
+                LoggerConfig {
+                    dir: cfg.log.dir.clone(),
+                    flush_ms: u64::from(cfg.log.flush_ms),
+                    rotate_bytes: u64::from(cfg.log.rotate_mb) << 20,
+                    joints: cfg.joints.iter().map(|j| j.name.clone()).collect(),
+                    config_json: serde_json::to_value(&*cfg)?,
+                },
+                records_rx,
+                counters,
+                Box::new(move |notice| match notice {
+                    Notice::Error(msg) => {
+                        tracing::error!("{msg}");
+                        if let Some(r) = replier.get() {
+                            r.error(msg);
+                        }
+                    }
+                    Notice::NotePlayed { note, lateness_s } => {
+                        if let Some(r) = replier.get() {
+                            r.note_played(note, lateness_s);
+                        }
+                    }
+                }),
+            )?
+        };
+
+        crate::logger::tracing_layer::attach(Some(logger.sender()));
+        let mut sim_dir = None;
+        let (sim, port) = if use_sim {
+            let link = match &opts.sim_link {
+                Some(p) => p.clone(),
+                None => {
+                    let d = tempfile::tempdir()?;
+                    let p = d.path().join("thirdarm-sim-bus");
+                    sim_dir = Some(d);
+                    p
+                }
+            };
+            let arm = simarm::spawn(&cfg, &link, Some(logger.sender()))
+                .with_context(|| format!("cannot start the simulated arm at {}", link.display()))?;
+            (Some(arm), link)
+        } else {
+            match &cfg.bus.port {
+                BusPort::Device(p) => (None, p.clone()),
+                BusPort::Sim => unreachable!("use_sim covers the simulated port"),
+            }
+        };
+        let bus = open_bus(&port, &cfg, &shared)?;
+
+        let telemetry = Arc::new(Telemetry::new(cfg.joints.len()));
+        let server = osc::spawn(&cfg, commands_tx, Arc::new(logger.sender()), telemetry.clone())
+            .with_context(|| format!("cannot listen for OSC on {}", cfg.osc.listen))?;
+        let _ = replier.set(server.replier());
+
+        let core = ControlCore::new(&cfg).context("cannot design the configured shapers")?;
+        let params = LoopParams {
+            rate_hz: cfg.control_loop.rate_hz,
+            ticks_per_state: cfg.control_loop.ticks_per_state(),
+            ids: cfg.joints.iter().map(|j| j.id).collect(),
+            watchdog_ms: cfg.safety.bus_watchdog_ms,
+            torque_off_on_exit: cfg.safety.torque_off_on_exit,
+            rt_priority: if opts.no_realtime { 0 } else { RT_PRIORITY },
+        };
+        let control = {
+            let shared = shared.clone();
+            let records = records_tx;
+            std::thread::Builder::new()
+                .name("thirdarm-control".into())
+                .spawn(move || {
+                    let mut commands_rx = commands_rx;
+                    let offset = crate::rt::unix_ns().saturating_sub(crate::rt::monotonic_ns());
+                    let commands = Box::new(
+                        move |core: &mut ControlCore,
+                              req: &mut BusRequests,
+                              now: u64,
+                              emit: &mut dyn FnMut(RtEvent)| {
+                            while let Ok(t) = commands_rx.pop() {
+                                apply(core, req, t.command, now, offset, emit);
+                            }
+                        },
+                    );
+                    let telemetry_fn = Box::new(move |joint: usize, _shaped: f64, position: Option<f64>| {
+                        if let Some(p) = position {
+                            telemetry.set_position(JointIndex::new(joint), p);
+                        }
+                    });
+                    ControlLoop::new(params, core, bus, records, shared, commands, telemetry_fn).run()
+                })?
+        };
+
+        Ok(Daemon {
+            cfg,
+            shared,
+            control: Some(control),
+            osc: Some(server),
+            logger: Some(logger),
+            sim,
+            sim_dir,
+            started: Instant::now(),
+        })
+    }
+
+    /// The effective configuration.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// Where the OSC server listens.
+    pub fn osc_addr(&self) -> Option<SocketAddr> {
+        self.osc.as_ref().map(|o| o.local_addr())
+    }
+
+    /// The MCAP file being written.
+    pub fn log_file(&self) -> Option<PathBuf> {
+        self.logger.as_ref().and_then(|l| l.current_file())
+    }
+
+    /// The simulated arm, under `--sim`.
+    pub fn sim(&self) -> Option<&SimArm> {
+        self.sim.as_ref()
+    }
+
+    /// Control ticks so far (advances while the loop runs; systemd's watchdog follows it).
+    pub fn ticks(&self) -> u64 {
+        self.shared.ticks.load(Ordering::Relaxed)
+    }
+
+    /// Whether the control thread has ended.
+    pub fn control_finished(&self) -> bool {
+        self.shared.finished.load(Ordering::Acquire)
+    }
+
+    /// Ask for the exit sequence (rest pose, torque off); `wait` for it.
+    pub fn request_shutdown(&self) {
+        self.shared.shutdown.store(true, Ordering::Relaxed);
+    }
+
+    /// Shut down: exit move, torque off, OSC off, log finished; waits for all of it.
+    pub fn shutdown(mut self) -> Finished {
+        self.request_shutdown();
+        let report = self
+            .control
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or(RunReport {
+                ticks: 0,
+                overruns: 0,
+                jitter: Default::default(),
+                bus_errors: 0,
+                timeouts: 0,
+            });
+        let osc = self.osc.as_ref().map(|o| o.stats()).unwrap_or_default();
+        if let Some(o) = self.osc.take() {
+            o.shutdown();
+        }
+        crate::logger::tracing_layer::attach(None);
+        let logs = self.logger.take().map(Logger::finish).unwrap_or_default();
+        if let Some(s) = self.sim.take() {
+            s.pty.shutdown();
+        }
+        drop(self.sim_dir.take());
+        Finished {
+            report,
+            logs,
+            ran_for: self.started.elapsed(),
+            osc,
+        }
+    }
+}
+
+/// Open the bus; on hardware, wait for the port to appear (retrying every 500 ms, saying so once)
+/// rather than give up, unless shutdown is asked for meanwhile.
+fn open_bus(port: &Path, cfg: &Config, shared: &LoopShared) -> anyhow::Result<DxlLink> {
+    let timing = Timing {
+        return_delay: Duration::from_micros(u64::from(cfg.bus.return_delay_us)),
+        usb_allowance: Duration::from_micros(u64::from(cfg.bus.usb_allowance_us)),
+        ..Timing::default()
+    };
+    let mut warned = false;
+    loop {
+        match Bus::open_with(port, cfg.bus.baud, timing) {
+            Ok(bus) => return Ok(DxlLink::new(bus)),
+            Err(e) => {
+                if shared.shutdown.load(Ordering::Relaxed) {
+                    return Err(e).context("gave up waiting for the servo bus");
+                }
+                if !warned {
+                    tracing::warn!("{e}; is the U2D2 plugged in? retrying every 500 ms");
+                    warned = true;
+                }
+                std::thread::sleep(Duration::from_millis(500));
+            }
+        }
+    }
+}
+
+/// Apply one command to the core (in the control thread: no allocation).
+fn apply(
+    core: &mut ControlCore,
+    req: &mut BusRequests,
+    command: Command,
+    now: u64,
+    unix_offset: u64,
+    emit: &mut dyn FnMut(RtEvent),
+) {
+    match command {
+        Command::MoveTo {
+            joint,
+            angle,
+            velocity,
+        } => core.move_to(joint.get(), angle, velocity, emit),
+        Command::Note {
+            note,
+            velocity,
+            at_unix_ns,
+            ..
+        } => core.note(
+            note,
+            velocity,
+            at_unix_ns.map(|u| u.saturating_sub(unix_offset)),
+            now,
+            emit,
+        ),
+        Command::ShaperEnable { joint, enabled } => core.set_shaping(joint, enabled, emit),
+        Command::ShaperDesign {
+            joint,
+            kind,
+            wn,
+            zeta,
+            impulses,
+        } => {
+            if core.redesign(joint, kind, wn, zeta, impulses, emit).is_err() {
+                emit(RtEvent::Fault {
+                    joint: Some(joint.get() as u8),
+                    fault: Fault::ShaperTooLong,
+                });
+            }
+        }
+        Command::Torque(on) => req.torque = Some(on),
+        Command::Stop => core.stop(),
+        Command::Home => core.home(emit),
+    }
+}

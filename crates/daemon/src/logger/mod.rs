@@ -1,0 +1,451 @@
+//! The logger thread: everything the daemon does, to MCAP (DESIGN.md section 6).
+//!
+//! Two inputs: a wait-free SPSC queue of `Copy` records from the control thread (which must never
+//! block or allocate), and a bounded channel for the other threads (OSC, tracing). A full queue
+//! drops and counts; the count is in `/stats` as `log_dropped`. Chunks are closed every
+//! `flush_ms`, so a SIGKILL loses at most that much; `finish` writes the summary. When the disk is
+//! full or the directory unwritable the logger says so once (event, OSC error, stderr), drops what
+//! comes, and tries a new file every [`RETRY_AFTER`]; control is never held up by it.
+
+mod file;
+pub mod record;
+pub mod tracing_layer;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use ident::logformat::{EventMsg, LogMsg, OscInMsg, StatsMsg};
+
+pub use file::McapFile;
+use record::RtRecord;
+
+/// How long the logger waits before trying a new file after a write error.
+pub const RETRY_AFTER: Duration = Duration::from_secs(5);
+
+/// Capacity of the channel from the non-real-time threads.
+const CHANNEL_CAPACITY: usize = 16_384;
+
+/// What the logger needs to know.
+#[derive(Debug, Clone)]
+pub struct LoggerConfig {
+    /// Directory of the log files (created if missing).
+    pub dir: PathBuf,
+    /// Close and write the open chunk at least this often, ms.
+    pub flush_ms: u64,
+    /// Start a new file when one grows past this many bytes (0 = never).
+    pub rotate_bytes: u64,
+    /// Joint names in configuration order (indices of `RtRecord`s refer to these).
+    pub joints: Vec<String>,
+    /// The effective configuration, written once on `/config` in each file.
+    pub config_json: serde_json::Value,
+}
+
+/// A record from a non-real-time thread.
+#[derive(Debug, Clone)]
+pub enum Record {
+    /// An OSC message as received (`/osc/in`).
+    OscIn {
+        /// Arrival, Unix ns.
+        t_ns: u64,
+        /// The timetag's time when it set one, else the arrival.
+        publish_ns: u64,
+        /// The message.
+        msg: OscInMsg,
+    },
+    /// An event (`/events`) from outside the control thread (condition labels).
+    Event {
+        /// Unix ns.
+        t_ns: u64,
+        /// The message.
+        msg: EventMsg,
+    },
+    /// A link angle measured outside the control thread (IMU over OSC, simulator).
+    Link {
+        /// Measurement time, Unix ns.
+        t_ns: u64,
+        /// Joint index in configuration order.
+        joint: usize,
+        /// Angle, rad.
+        angle: f64,
+    },
+    /// A log line (`/log`).
+    Log {
+        /// Unix ns.
+        t_ns: u64,
+        /// The line.
+        msg: LogMsg,
+    },
+}
+
+/// Sends records to the logger from any non-real-time thread; cheap to clone; never blocks.
+#[derive(Clone)]
+pub struct LogSender {
+    tx: SyncSender<Record>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl LogSender {
+    /// Queue a record; when the channel is full it is dropped and counted.
+    pub fn send(&self, record: Record) {
+        match self.tx.try_send(record) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            // The logger has finished: nothing is logged any more, nothing to count.
+            Err(TrySendError::Disconnected(_)) => {}
+        }
+    }
+}
+
+/// Counters shared between the logger and its producers.
+#[derive(Debug, Default)]
+pub struct LogCounters {
+    /// Records dropped because a queue was full (both producers add here).
+    pub dropped: Arc<AtomicU64>,
+    /// Records lost because no file could be written.
+    pub lost: AtomicU64,
+    /// Messages written.
+    pub written: AtomicU64,
+}
+
+/// What the logger passes on to the music software and the operator as it goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Notice<'a> {
+    /// A fault of the arm, or of logging itself (`/arm/error`, stderr).
+    Error(&'a str),
+    /// A note's strike landed (`/arm/note/played`).
+    NotePlayed {
+        /// MIDI note.
+        note: u8,
+        /// Landing minus due time, s.
+        lateness_s: f64,
+    },
+}
+
+/// Receives [`Notice`]s, on the logger thread.
+pub type NoticeFn = Box<dyn Fn(Notice<'_>) + Send>;
+
+impl crate::osc::OscSink for LogSender {
+    fn osc_in(&self, log_time_ns: u64, publish_time_ns: u64, msg: OscInMsg) {
+        self.send(Record::OscIn {
+            t_ns: log_time_ns,
+            publish_ns: publish_time_ns,
+            msg,
+        });
+    }
+    fn event(&self, log_time_ns: u64, msg: EventMsg) {
+        self.send(Record::Event {
+            t_ns: log_time_ns,
+            msg,
+        });
+    }
+    fn link(&self, log_time_ns: u64, joint: crate::config::JointIndex, msg: ident::logformat::LinkMsg) {
+        self.send(Record::Link {
+            t_ns: log_time_ns,
+            joint: joint.get(),
+            angle: msg.angle,
+        });
+    }
+}
+
+/// The running logger thread.
+pub struct Logger {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<Vec<PathBuf>>>,
+    current: Arc<Mutex<Option<PathBuf>>>,
+    counters: Arc<LogCounters>,
+    sender: LogSender,
+}
+
+impl Logger {
+    /// Start the logger thread. `rt` is the consumer end of the control thread's queue.
+    pub fn spawn(
+        cfg: LoggerConfig,
+        rt: rtrb::Consumer<RtRecord>,
+        counters: Arc<LogCounters>,
+        notify: NoticeFn,
+    ) -> std::io::Result<Logger> {
+        let (tx, rx) = mpsc::sync_channel(CHANNEL_CAPACITY);
+        let stop = Arc::new(AtomicBool::new(false));
+        let current = Arc::new(Mutex::new(None));
+        let sender = LogSender {
+            tx,
+            dropped: counters.dropped.clone(),
+        };
+        let worker = Worker {
+            cfg,
+            rt,
+            rx,
+            counters: counters.clone(),
+            notify,
+            osc_rejected: 0,
+            current: current.clone(),
+            stop: stop.clone(),
+            file: None,
+            files: Vec::new(),
+            part: 0,
+            failed_at: None,
+            run_stamp: file_stamp(),
+        };
+        let thread = std::thread::Builder::new()
+            .name("thirdarm-log".into())
+            .spawn(move || worker.run())?;
+        Ok(Logger {
+            stop,
+            thread: Some(thread),
+            current,
+            counters,
+            sender,
+        })
+    }
+
+    /// A sender for the other threads.
+    pub fn sender(&self) -> LogSender {
+        self.sender.clone()
+    }
+
+    /// The file being written now, if any.
+    pub fn current_file(&self) -> Option<PathBuf> {
+        self.current.lock().ok().and_then(|g| g.clone())
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> &Arc<LogCounters> {
+        &self.counters
+    }
+
+    /// Drain what is queued, write the summary, close the file; the files written this run.
+    pub fn finish(mut self) -> Vec<PathBuf> {
+        self.stop.store(true, Ordering::Release);
+        self.thread
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Logger {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+struct Worker {
+    cfg: LoggerConfig,
+    rt: rtrb::Consumer<RtRecord>,
+    rx: Receiver<Record>,
+    counters: Arc<LogCounters>,
+    notify: NoticeFn,
+    /// Rejected OSC messages seen on `/osc/in`.
+    osc_rejected: u64,
+    current: Arc<Mutex<Option<PathBuf>>>,
+    stop: Arc<AtomicBool>,
+    file: Option<McapFile>,
+    files: Vec<PathBuf>,
+    part: u32,
+    failed_at: Option<Instant>,
+    run_stamp: String,
+}
+
+impl Worker {
+    fn run(mut self) -> Vec<PathBuf> {
+        self.open();
+        let flush_every = Duration::from_millis(self.cfg.flush_ms.max(1));
+        let mut last_flush = Instant::now();
+        loop {
+            let stopping = self.stop.load(Ordering::Acquire);
+            let mut n = 0usize;
+            while let Ok(r) = self.rt.pop() {
+                self.rt_record(r);
+                n += 1;
+            }
+            while let Ok(r) = self.rx.try_recv() {
+                self.record(r);
+                n += 1;
+            }
+            if last_flush.elapsed() >= flush_every {
+                last_flush = Instant::now();
+                self.with_file(|f| f.flush());
+                self.rotate_if_big();
+            }
+            if self.file.is_none() && self.failed_at.is_some_and(|t| t.elapsed() >= RETRY_AFTER) {
+                self.open();
+            }
+            if stopping {
+                break;
+            }
+            if n == 0 {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        self.close();
+        self.files
+    }
+
+    fn open(&mut self) {
+        if let Err(e) = std::fs::create_dir_all(&self.cfg.dir) {
+            self.fail(anyhow::anyhow!(
+                "cannot create log directory {}: {e}",
+                self.cfg.dir.display()
+            ));
+            return;
+        }
+        self.part += 1;
+        let name = if self.part == 1 {
+            format!("thirdarm-{}.mcap", self.run_stamp)
+        } else {
+            format!("thirdarm-{}-{}.mcap", self.run_stamp, self.part)
+        };
+        let mut path = self.cfg.dir.join(&name);
+        // Two runs started in the same second must not overwrite each other.
+        let mut n = 1;
+        while path.exists() {
+            n += 1;
+            path = self.cfg.dir.join(name.replace(".mcap", &format!("_{n}.mcap")));
+        }
+        match McapFile::create(&path, &self.cfg.joints, &self.cfg.config_json, crate::rt::unix_ns()) {
+            Ok(f) => {
+                if self.failed_at.take().is_some() {
+                    (self.notify)(Notice::Error(&format!("logging resumed in {}", path.display())));
+                }
+                self.files.push(path.clone());
+                if let Ok(mut g) = self.current.lock() {
+                    *g = Some(path);
+                }
+                self.file = Some(f);
+            }
+            Err(e) => self.fail(e),
+        }
+    }
+
+    fn close(&mut self) {
+        if let Some(f) = self.file.take() {
+            if let Err(e) = f.finish() {
+                (self.notify)(Notice::Error(&format!("log file could not be finished: {e:#}")));
+            }
+        }
+        if let Ok(mut g) = self.current.lock() {
+            *g = None;
+        }
+    }
+
+    fn rotate_if_big(&mut self) {
+        let big = self
+            .file
+            .as_ref()
+            .is_some_and(|f| self.cfg.rotate_bytes > 0 && f.bytes_written() >= self.cfg.rotate_bytes);
+        if big {
+            self.close();
+            self.open();
+        }
+    }
+
+    fn fail(&mut self, e: anyhow::Error) {
+        let first = self.failed_at.is_none();
+        self.failed_at = Some(Instant::now());
+        self.file = None;
+        if let Ok(mut g) = self.current.lock() {
+            *g = None;
+        }
+        if first {
+            (self.notify)(Notice::Error(&format!(
+                "logging stopped: {e:#}; control goes on, retrying every {} s",
+                RETRY_AFTER.as_secs()
+            )));
+        }
+    }
+
+    fn with_file(&mut self, op: impl FnOnce(&mut McapFile) -> anyhow::Result<()>) {
+        match self.file.as_mut() {
+            Some(f) => match op(f) {
+                Ok(()) => {
+                    self.counters.written.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(e) => self.fail(e),
+            },
+            None => {
+                self.counters.lost.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    fn rt_record(&mut self, r: RtRecord) {
+        match r {
+            RtRecord::Command { t_ns, joint, msg } => {
+                self.with_file(|f| f.command(joint.into(), t_ns, &msg))
+            }
+            RtRecord::State { t_ns, joint, msg } => self.with_file(|f| f.state(joint.into(), t_ns, &msg)),
+            RtRecord::Link { t_ns, joint, angle } => self.with_file(|f| f.link(joint.into(), t_ns, angle)),
+            RtRecord::Stats { t_ns, stats } => {
+                let msg = StatsMsg {
+                    ticks: stats.ticks,
+                    overruns: stats.overruns,
+                    jitter_p50_us: stats.jitter_p50_us,
+                    jitter_p99_us: stats.jitter_p99_us,
+                    jitter_max_us: stats.jitter_max_us,
+                    bus_errors: stats.bus_errors,
+                    timeouts: stats.timeouts,
+                    osc_rejected: self.osc_rejected,
+                    log_dropped: self.counters.dropped.load(Ordering::Relaxed),
+                };
+                self.with_file(|f| f.stats(t_ns, &msg));
+            }
+            RtRecord::Event { t_ns, event } => {
+                let msg = event.to_msg(&self.cfg.joints);
+                match (event, &msg) {
+                    (record::RtEvent::NotePlayed { note, lateness_s }, _) => {
+                        (self.notify)(Notice::NotePlayed { note, lateness_s })
+                    }
+                    (record::RtEvent::Fault { .. }, ident::logformat::EventMsg::Fault { joint, message }) => {
+                        let text = match joint {
+                            Some(j) => format!("{j}: {message}"),
+                            None => message.clone(),
+                        };
+                        (self.notify)(Notice::Error(&text));
+                    }
+                    (record::RtEvent::Bus(record::BusState::Disconnected), _) => {
+                        (self.notify)(Notice::Error("bus disconnected; retrying every 500 ms"))
+                    }
+                    _ => {}
+                }
+                let publish = match event {
+                    record::RtEvent::NoteScheduled { due_unix_ns, .. } => due_unix_ns,
+                    _ => t_ns,
+                };
+                self.with_file(|f| f.event(t_ns, publish, &msg));
+            }
+        }
+    }
+
+    fn record(&mut self, r: Record) {
+        match r {
+            Record::OscIn {
+                t_ns,
+                publish_ns,
+                msg,
+            } => {
+                if !msg.accepted {
+                    self.osc_rejected += 1;
+                }
+                self.with_file(|f| f.osc_in(t_ns, publish_ns, &msg))
+            }
+            Record::Event { t_ns, msg } => self.with_file(|f| f.event(t_ns, t_ns, &msg)),
+            Record::Link { t_ns, joint, angle } => self.with_file(|f| f.link(joint, t_ns, angle)),
+            Record::Log { t_ns, msg } => self.with_file(|f| f.log(t_ns, &msg)),
+        }
+    }
+}
+
+/// `20261214T153000Z`: the run's start in UTC, for file names that sort by time.
+fn file_stamp() -> String {
+    let s = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    s.replace(['-', ':'], "")
+}

@@ -1,0 +1,79 @@
+//! A `tracing` layer that copies log lines into the MCAP file's `/log` topic (`foxglove.Log`), so
+//! that a log viewer shows what the daemon said next to what the arm did.
+//!
+//! The subscriber is installed when the program starts, before any log file exists; the running
+//! logger [`attach`]es itself later and detaches when it finishes.
+
+use std::fmt::Write as _;
+use std::sync::Mutex;
+
+use ident::logformat::{LogLevel, LogMsg, LogTime};
+use tracing::field::{Field, Visit};
+use tracing::{Event, Level, Subscriber};
+use tracing_subscriber::layer::Context;
+use tracing_subscriber::Layer;
+
+use super::{LogSender, Record};
+
+/// The logger that log lines go to, while one runs.
+static SINK: Mutex<Option<LogSender>> = Mutex::new(None);
+
+/// Send log lines to `sender` from now on (`None`: stop).
+pub fn attach(sender: Option<LogSender>) {
+    if let Ok(mut g) = SINK.lock() {
+        *g = sender;
+    }
+}
+
+/// Forwards every event to the attached logger (never blocks; drops when its queue is full).
+/// Only non-real-time threads log, so the lock here never touches the control loop.
+#[derive(Debug, Default)]
+pub struct McapLayer;
+
+struct MessageVisitor(String);
+
+impl Visit for MessageVisitor {
+    fn record_debug(&mut self, field: &Field, value: &dyn std::fmt::Debug) {
+        if field.name() == "message" {
+            let _ = write!(self.0, "{value:?}");
+        } else {
+            let _ = write!(self.0, " {}={value:?}", field.name());
+        }
+    }
+    fn record_str(&mut self, field: &Field, value: &str) {
+        if field.name() == "message" {
+            self.0.push_str(value);
+        } else {
+            let _ = write!(self.0, " {}={value}", field.name());
+        }
+    }
+}
+
+impl<S: Subscriber> Layer<S> for McapLayer {
+    fn on_event(&self, event: &Event<'_>, _ctx: Context<'_, S>) {
+        let Some(sender) = SINK.lock().ok().and_then(|g| g.clone()) else {
+            return;
+        };
+        let meta = event.metadata();
+        let mut v = MessageVisitor(String::new());
+        event.record(&mut v);
+        let t_ns = crate::rt::unix_ns();
+        let level = match *meta.level() {
+            Level::TRACE | Level::DEBUG => LogLevel::Debug,
+            Level::INFO => LogLevel::Info,
+            Level::WARN => LogLevel::Warning,
+            Level::ERROR => LogLevel::Error,
+        };
+        sender.send(Record::Log {
+            t_ns,
+            msg: LogMsg {
+                timestamp: LogTime::from_nanos(t_ns),
+                level,
+                message: v.0,
+                name: meta.target().to_string(),
+                file: meta.file().unwrap_or("").to_string(),
+                line: meta.line().unwrap_or(0),
+            },
+        });
+    }
+}

@@ -1,0 +1,136 @@
+//! Loop timing statistics kept by the control thread without allocating: a histogram of wake-up
+//! lateness in 1 us bins, from which p50/p99/max are read once a second and at the end of a run.
+
+/// Lateness above this many microseconds goes into the last bin (its exact maximum is still kept).
+pub const HISTOGRAM_US: usize = 5000;
+
+/// Histogram of how late the control thread woke after each deadline.
+#[derive(Clone)]
+pub struct JitterHistogram {
+    bins: Box<[u32; HISTOGRAM_US + 1]>,
+    count: u64,
+    max_ns: u64,
+}
+
+/// Quantiles of one histogram, microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JitterSummary {
+    /// Number of ticks measured.
+    pub count: u64,
+    /// Median lateness, us.
+    pub p50_us: f64,
+    /// 99th percentile lateness, us.
+    pub p99_us: f64,
+    /// 99.9th percentile lateness, us.
+    pub p999_us: f64,
+    /// Largest lateness, us (exact, not binned).
+    pub max_us: f64,
+}
+
+impl Default for JitterHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl JitterHistogram {
+    /// An empty histogram (allocates once, here).
+    pub fn new() -> Self {
+        Self {
+            bins: Box::new([0; HISTOGRAM_US + 1]),
+            count: 0,
+            max_ns: 0,
+        }
+    }
+
+    /// Record one wake-up that came `late_ns` after its deadline. O(1), no allocation.
+    pub fn record(&mut self, late_ns: u64) {
+        let bin = ((late_ns / 1000) as usize).min(HISTOGRAM_US);
+        self.bins[bin] += 1;
+        self.count += 1;
+        self.max_ns = self.max_ns.max(late_ns);
+    }
+
+    /// Add another histogram's counts into this one.
+    pub fn merge(&mut self, other: &JitterHistogram) {
+        for (a, b) in self.bins.iter_mut().zip(other.bins.iter()) {
+            *a += b;
+        }
+        self.count += other.count;
+        self.max_ns = self.max_ns.max(other.max_ns);
+    }
+
+    /// Forget everything recorded (start a new window).
+    pub fn clear(&mut self) {
+        self.bins.fill(0);
+        self.count = 0;
+        self.max_ns = 0;
+    }
+
+    /// p50, p99, p99.9 (upper edge of the bin holding the quantile) and the exact max.
+    pub fn summary(&self) -> JitterSummary {
+        if self.count == 0 {
+            return JitterSummary::default();
+        }
+        let quantile = |q: f64| -> f64 {
+            let rank = (q * self.count as f64).ceil().max(1.0) as u64;
+            let mut seen = 0u64;
+            for (i, &n) in self.bins.iter().enumerate() {
+                seen += u64::from(n);
+                if seen >= rank {
+                    return ((i + 1) as f64).min(self.max_ns as f64 / 1000.0);
+                }
+            }
+            self.max_ns as f64 / 1000.0
+        };
+        JitterSummary {
+            count: self.count,
+            p50_us: quantile(0.50),
+            p99_us: quantile(0.99),
+            p999_us: quantile(0.999),
+            max_us: self.max_ns as f64 / 1000.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_of_a_known_distribution() {
+        let mut h = JitterHistogram::new();
+        // 1..=1000 us, once each.
+        for us in 1..=1000u64 {
+            h.record(us * 1000 + 500);
+        }
+        let s = h.summary();
+        assert_eq!(s.count, 1000);
+        assert!((s.p50_us - 501.0).abs() <= 1.0, "{s:?}");
+        assert!((s.p99_us - 991.0).abs() <= 1.0, "{s:?}");
+        assert!((s.max_us - 1000.5).abs() < 1e-9, "{s:?}");
+    }
+
+    #[test]
+    fn overflow_keeps_the_exact_maximum() {
+        let mut h = JitterHistogram::new();
+        h.record(3);
+        h.record(40_000_000);
+        let s = h.summary();
+        assert_eq!(s.max_us, 40_000.0);
+        assert_eq!(s.p99_us, 40_000.0);
+    }
+
+    #[test]
+    fn merge_and_clear() {
+        let mut a = JitterHistogram::new();
+        let mut b = JitterHistogram::new();
+        a.record(10_000);
+        b.record(20_000);
+        a.merge(&b);
+        assert_eq!(a.summary().count, 2);
+        assert_eq!(a.summary().max_us, 20.0);
+        a.clear();
+        assert_eq!(a.summary(), JitterSummary::default());
+    }
+}

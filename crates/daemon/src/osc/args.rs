@@ -1,0 +1,158 @@
+//! OSC arguments: reading the typed values an address expects (accepting an int where a float is
+//! expected, and an integral float where an int is, as Max and Pd send either), and rendering any
+//! argument list as JSON for the log.
+
+use rosc::OscType;
+use serde_json::{json, Value};
+
+/// Most arguments rendered into the log record of one message; the rest are summarised.
+const MAX_LOGGED_ARGS: usize = 32;
+
+/// The argument count must be in `allowed`; `signature` describes the expected arguments.
+pub fn arity(args: &[OscType], allowed: std::ops::RangeInclusive<usize>, signature: &str) -> Result<(), String> {
+    if allowed.contains(&args.len()) {
+        Ok(())
+    } else {
+        Err(format!("expects {signature}, got {} argument(s)", args.len()))
+    }
+}
+
+/// Argument `i` as a finite float.
+pub fn float(args: &[OscType], i: usize, what: &str) -> Result<f64, String> {
+    let v = match &args[i] {
+        OscType::Float(v) => f64::from(*v),
+        OscType::Double(v) => *v,
+        OscType::Int(v) => f64::from(*v),
+        OscType::Long(v) => *v as f64,
+        other => return Err(format!("{what} must be a number (f), got {}", type_name(other))),
+    };
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("{what} = {v} is not a finite number"))
+    }
+}
+
+/// Argument `i` as an integer (an integral float counts).
+pub fn int(args: &[OscType], i: usize, what: &str) -> Result<i64, String> {
+    match &args[i] {
+        OscType::Int(v) => Ok(i64::from(*v)),
+        OscType::Long(v) => Ok(*v),
+        OscType::Float(v) => integral(f64::from(*v), what),
+        OscType::Double(v) => integral(*v, what),
+        other => Err(format!("{what} must be an integer (i), got {}", type_name(other))),
+    }
+}
+
+fn integral(v: f64, what: &str) -> Result<i64, String> {
+    if v.is_finite() && v.fract() == 0.0 && v.abs() < 1e15 {
+        Ok(v as i64)
+    } else {
+        Err(format!("{what} = {v} is not an integer"))
+    }
+}
+
+/// Argument `i` as on/off: 0 or 1 (int or integral float), or `T` / `F`.
+pub fn flag(args: &[OscType], i: usize, what: &str) -> Result<bool, String> {
+    match &args[i] {
+        OscType::Bool(b) => Ok(*b),
+        _ => match int(args, i, what)? {
+            0 => Ok(false),
+            1 => Ok(true),
+            v => Err(format!("{what} = {v} must be 0 (off) or 1 (on)")),
+        },
+    }
+}
+
+/// Argument `i` as a string.
+pub fn string<'a>(args: &'a [OscType], i: usize, what: &str) -> Result<&'a str, String> {
+    match &args[i] {
+        OscType::String(s) => Ok(s),
+        other => Err(format!("{what} must be a string (s), got {}", type_name(other))),
+    }
+}
+
+/// The OSC type tag and name of an argument, for messages.
+fn type_name(a: &OscType) -> &'static str {
+    match a {
+        OscType::Int(_) => "int (i)",
+        OscType::Float(_) => "float (f)",
+        OscType::String(_) => "string (s)",
+        OscType::Blob(_) => "blob (b)",
+        OscType::Time(_) => "timetag (t)",
+        OscType::Long(_) => "int64 (h)",
+        OscType::Double(_) => "double (d)",
+        OscType::Char(_) => "char (c)",
+        OscType::Color(_) => "color (r)",
+        OscType::Midi(_) => "midi (m)",
+        OscType::Bool(_) => "bool (T/F)",
+        OscType::Array(_) => "array",
+        OscType::Nil => "nil (N)",
+        OscType::Inf => "infinitum (I)",
+    }
+}
+
+/// The arguments as a JSON array for the log (non-finite floats become strings, blobs their size;
+/// past [`MAX_LOGGED_ARGS`] a count of the rest).
+pub fn to_json(args: &[OscType]) -> Value {
+    let mut out: Vec<Value> = args.iter().take(MAX_LOGGED_ARGS).map(one).collect();
+    if args.len() > MAX_LOGGED_ARGS {
+        out.push(json!(format!("... {} more", args.len() - MAX_LOGGED_ARGS)));
+    }
+    Value::Array(out)
+}
+
+fn number(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        json!(v.to_string())
+    }
+}
+
+fn one(a: &OscType) -> Value {
+    match a {
+        OscType::Int(v) => json!(v),
+        OscType::Long(v) => json!(v),
+        OscType::Float(v) => number(f64::from(*v)),
+        OscType::Double(v) => number(*v),
+        OscType::String(s) => json!(s),
+        OscType::Blob(b) => json!(format!("<blob of {} bytes>", b.len())),
+        OscType::Time(t) => json!({ "ntp": [t.seconds, t.fractional] }),
+        OscType::Char(c) => json!(c.to_string()),
+        OscType::Color(c) => json!(format!("#{:02x}{:02x}{:02x}{:02x}", c.red, c.green, c.blue, c.alpha)),
+        OscType::Midi(m) => json!([m.port, m.status, m.data1, m.data2]),
+        OscType::Bool(b) => json!(b),
+        // Arrays are refused before decoding (see `decode`); render defensively anyway.
+        OscType::Array(_) => json!("<array>"),
+        OscType::Nil => Value::Null,
+        OscType::Inf => json!("inf"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_convert_where_unambiguous() {
+        let a = [OscType::Int(2), OscType::Float(0.5), OscType::Float(3.0), OscType::Float(f32::NAN)];
+        assert_eq!(float(&a, 0, "x"), Ok(2.0));
+        assert_eq!(int(&a, 2, "x"), Ok(3));
+        assert!(int(&a, 1, "x").unwrap_err().contains("not an integer"));
+        assert!(float(&a, 3, "x").unwrap_err().contains("not a finite"));
+        assert_eq!(flag(&[OscType::Int(1)], 0, "x"), Ok(true));
+        assert_eq!(flag(&[OscType::Bool(false)], 0, "x"), Ok(false));
+        assert!(flag(&[OscType::Int(2)], 0, "x").is_err());
+        assert!(string(&a, 0, "type").unwrap_err().contains("got int (i)"));
+    }
+
+    #[test]
+    fn json_is_always_valid() {
+        let v = to_json(&[OscType::Float(f32::INFINITY), OscType::Blob(vec![1, 2]), OscType::Nil]);
+        assert_eq!(v, json!(["inf", "<blob of 2 bytes>", null]));
+        let many: Vec<OscType> = (0..40).map(OscType::Int).collect();
+        let v = to_json(&many);
+        assert_eq!(v.as_array().unwrap().len(), MAX_LOGGED_ARGS + 1);
+    }
+}

@@ -1,0 +1,248 @@
+//! The address space of DESIGN.md section 5: from a datagram to validated actions, one per
+//! message, each either accepted or rejected with a reason. Pure (no I/O, time passed in), so the
+//! fuzz tests run it directly.
+
+use rosc::{OscMessage, OscPacket};
+use serde_json::Value;
+use shaper::ShaperType;
+
+use super::args::{arity, flag, float, int, string, to_json};
+use super::framing::{split, Element};
+use super::timetag::Due;
+use crate::command::Command;
+use crate::config::{Config, JointIndex};
+
+/// Longest `/arm/condition` label kept.
+pub const MAX_LABEL: usize = 256;
+
+/// What an accepted message asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// A command for the control thread, due now.
+    Now(Command),
+    /// A command for the control thread, due at a future time (ns since the Unix epoch).
+    Later {
+        /// When to hand it over.
+        at_unix_ns: u64,
+        /// The command.
+        command: Command,
+    },
+    /// Label the experimental condition (logged).
+    Condition(String),
+    /// An IMU's link angle for a joint (logged, and sent as telemetry).
+    Imu {
+        /// The joint.
+        joint: JointIndex,
+        /// Link angle (rad).
+        angle: f64,
+    },
+}
+
+/// One message of a datagram, decoded: what it said and what became of it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decoded {
+    /// The address as received (empty if the datagram could not be split into messages).
+    pub address: String,
+    /// The arguments as JSON, for the log.
+    pub args: Value,
+    /// When it was due.
+    pub due: Due,
+    /// The action, or why not.
+    pub result: Result<Action, String>,
+}
+
+/// The per-joint shaper design the OSC side knows is current, so that `/arm/{joint}/shaper s`
+/// without wn and zeta keeps them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct KnownDesign {
+    kind: ShaperType,
+    wn: f64,
+    zeta: f64,
+}
+
+/// Decodes datagrams against a config.
+#[derive(Debug, Clone)]
+pub struct Decoder {
+    cfg: Config,
+    designs: Vec<Option<KnownDesign>>,
+    max_ahead_ns: u64,
+}
+
+/// The addresses understood, for the "unknown address" reason.
+const ADDRESSES: &str = "/arm/{joint}/angle, /arm/note, /arm/shaper/enable, /arm/{joint}/shaper/enable, \
+                         /arm/{joint}/shaper, /arm/condition, /arm/torque, /arm/stop, /arm/home, /imu/{joint}/angle";
+
+impl Decoder {
+    /// A decoder for `cfg`'s joints, notes and limits.
+    pub fn new(cfg: &Config) -> Self {
+        let designs = cfg
+            .joints
+            .iter()
+            .map(|j| j.shaper.map(|s| KnownDesign { kind: s.kind, wn: s.wn, zeta: s.zeta }))
+            .collect();
+        Decoder { cfg: cfg.clone(), designs, max_ahead_ns: (cfg.osc.max_ahead_s * 1e9) as u64 }
+    }
+
+    /// Decode every message of `datagram` at wall-clock time `now_unix_ns`. A datagram that cannot
+    /// be split gives one rejected entry.
+    pub fn decode(&self, datagram: &[u8], now_unix_ns: u64) -> Vec<Decoded> {
+        match split(datagram) {
+            Err(reason) => vec![Decoded { address: String::new(), args: Value::Array(vec![]), due: Due::Now, result: Err(reason) }],
+            Ok(elements) => elements.into_iter().map(|e| self.message(e, now_unix_ns)).collect(),
+        }
+    }
+
+    /// Record that `command` reached the control thread (a redesign becomes the known design).
+    pub fn commit(&mut self, command: &Command) {
+        if let Command::ShaperDesign { joint, kind, wn, zeta, .. } = *command {
+            self.designs[joint.get()] = Some(KnownDesign { kind, wn, zeta });
+        }
+    }
+
+    fn message(&self, e: Element<'_>, now: u64) -> Decoded {
+        let (address, parsed) = parse_message(e.bytes);
+        let (args, result) = match parsed {
+            Err(reason) => (Value::Array(vec![]), Err(reason)),
+            Ok(m) => (to_json(&m.args), self.route(&m, e.due, now)),
+        };
+        Decoded { address, args, due: e.due, result }
+    }
+
+    fn joint(&self, name: &str, address: &str) -> Result<JointIndex, String> {
+        self.cfg.joint_index(name).ok_or_else(|| {
+            let names: Vec<&str> = self.cfg.joints.iter().map(|j| j.name.as_str()).collect();
+            format!("{address}: unknown joint \"{name}\": joints are {}", names.join(", "))
+        })
+    }
+
+    fn route(&self, m: &OscMessage, due: Due, now: u64) -> Result<Action, String> {
+        let addr = m.addr.as_str();
+        let at = match due {
+            Due::Now => None,
+            Due::At(t) if t > now.saturating_add(self.max_ahead_ns) => {
+                return Err(format!(
+                    "{addr}: timetag is {:.3} s ahead, beyond osc.max_ahead_s = {} s",
+                    (t - now) as f64 * 1e-9,
+                    self.cfg.osc.max_ahead_s
+                ))
+            }
+            Due::At(t) => Some(t),
+        };
+        let a = &m.args[..];
+        let segments: Vec<&str> = addr.split('/').skip(1).collect();
+        let ctx = |e: String| format!("{addr} {e}");
+        let command = match segments.as_slice() {
+            ["arm", "note"] => {
+                arity(a, 2..=2, "i i (note, velocity)").map_err(ctx)?;
+                let note = int(a, 0, "note").map_err(ctx)?;
+                let velocity = int(a, 1, "velocity").map_err(ctx)?;
+                // A note's timetag is when its strike lands; the control thread schedules it.
+                let c = Command::note(&self.cfg, note, velocity, at).map_err(|r| ctx(r.0))?;
+                return Ok(Action::Now(c));
+            }
+            ["arm", "shaper", "enable"] => {
+                arity(a, 1..=1, "i (0 or 1)").map_err(ctx)?;
+                let enabled = flag(a, 0, "enable").map_err(ctx)?;
+                if self.designs.iter().all(Option::is_none) {
+                    return Err(format!("{addr}: no joint has a shaper; send /arm/{{joint}}/shaper TYPE WN ZETA first"));
+                }
+                Command::ShaperEnable { joint: None, enabled }
+            }
+            ["arm", "condition"] => {
+                arity(a, 1..=1, "s (label)").map_err(ctx)?;
+                let label = string(a, 0, "label").map_err(ctx)?;
+                if label.len() > MAX_LABEL {
+                    return Err(format!("{addr}: label of {} bytes is longer than {MAX_LABEL}", label.len()));
+                }
+                return Ok(Action::Condition(label.to_owned()));
+            }
+            ["arm", "torque"] => {
+                arity(a, 1..=1, "i (0 or 1)").map_err(ctx)?;
+                Command::Torque(flag(a, 0, "torque").map_err(ctx)?)
+            }
+            ["arm", "stop"] => {
+                arity(a, 0..=0, "no arguments").map_err(ctx)?;
+                Command::Stop
+            }
+            ["arm", "home"] => {
+                arity(a, 0..=0, "no arguments").map_err(ctx)?;
+                Command::Home
+            }
+            ["arm", j, "angle"] => {
+                let joint = self.joint(j, addr)?;
+                arity(a, 1..=2, "f [f] (angle rad, velocity rad/s)").map_err(ctx)?;
+                let angle = float(a, 0, "angle").map_err(ctx)?;
+                let velocity = if a.len() == 2 { Some(float(a, 1, "velocity").map_err(ctx)?) } else { None };
+                Command::move_to(&self.cfg, joint, angle, velocity).map_err(|r| ctx(r.0))?
+            }
+            ["arm", j, "shaper", "enable"] => {
+                let joint = self.joint(j, addr)?;
+                arity(a, 1..=1, "i (0 or 1)").map_err(ctx)?;
+                let enabled = flag(a, 0, "enable").map_err(ctx)?;
+                if self.designs[joint.get()].is_none() {
+                    return Err(format!("{addr}: joint {j} has no shaper; send /arm/{j}/shaper TYPE WN ZETA first"));
+                }
+                Command::ShaperEnable { joint: Some(joint), enabled }
+            }
+            ["arm", j, "shaper"] => {
+                let joint = self.joint(j, addr)?;
+                arity(a, 1..=3, "s [f f] (type, wn rad/s, zeta)").map_err(ctx)?;
+                if a.len() == 2 {
+                    return Err(format!("{addr} expects s [f f] (type, or type, wn and zeta), got 2 arguments"));
+                }
+                let kind: ShaperType = string(a, 0, "type").map_err(ctx)?.parse().map_err(|e| format!("{addr}: {e}"))?;
+                let (wn, zeta) = if a.len() == 3 {
+                    (float(a, 1, "wn").map_err(ctx)?, float(a, 2, "zeta").map_err(ctx)?)
+                } else {
+                    let Some(d) = self.designs[joint.get()] else {
+                        return Err(format!("{addr}: joint {j} has no shaper yet; give wn and zeta: s f f"));
+                    };
+                    (d.wn, d.zeta)
+                };
+                Command::shaper_design(&self.cfg, joint, kind, wn, zeta).map_err(|r| ctx(r.0))?
+            }
+            ["imu", j, "angle"] => {
+                let joint = self.joint(j, addr)?;
+                arity(a, 1..=1, "f (link angle rad)").map_err(ctx)?;
+                let angle = float(a, 0, "angle").map_err(ctx)?;
+                return Ok(Action::Imu { joint, angle });
+            }
+            _ => return Err(format!("unknown address {addr}: the daemon understands {ADDRESSES}")),
+        };
+        Ok(match at {
+            Some(at_unix_ns) if at_unix_ns > now => Action::Later { at_unix_ns, command },
+            _ => Action::Now(command),
+        })
+    }
+}
+
+/// The address (as far as it can be read) and the decoded message, or why it could not be.
+fn parse_message(bytes: &[u8]) -> (String, Result<OscMessage, String>) {
+    let Some(end) = bytes.iter().position(|&b| b == 0) else {
+        return (String::new(), Err("address is not NUL-terminated".into()));
+    };
+    let address = String::from_utf8_lossy(&bytes[..end]).into_owned();
+    if let Some(c) = address.chars().find(|c| matches!(c, '*' | '?' | '[' | ']' | '{' | '}' | ',' | '#' | ' ')) {
+        let r = format!("address {address} contains '{c}': patterns are not supported, send the literal address");
+        return (address, Err(r));
+    }
+    // The type tag string follows the padded address; arrays are refused before rosc builds them
+    // (rosc nests arrays as deep as the tags say, and dropping a deep one recurses).
+    let tags_at = (end + 4) & !3;
+    let tags = bytes.get(tags_at..).unwrap_or(&[]);
+    if tags.first() != Some(&b',') {
+        return (address, Err("missing type tag string (it must start with ',')".into()));
+    }
+    let tag_end = tags.iter().position(|&b| b == 0).unwrap_or(tags.len());
+    if tags[..tag_end].iter().any(|&b| b == b'[' || b == b']') {
+        let r = format!("{address}: array arguments are not accepted by any address");
+        return (address, Err(r));
+    }
+    let r = match rosc::decoder::decode_udp(bytes) {
+        Err(e) => Err(format!("{address}: {e}")),
+        Ok((rest, _)) if !rest.is_empty() => Err(format!("{address}: {} bytes after the arguments", rest.len())),
+        Ok((_, OscPacket::Message(m))) => Ok(m),
+        Ok((_, OscPacket::Bundle(_))) => Err("a bundle where a message was expected".into()),
+    };
+    (address, r)
+}

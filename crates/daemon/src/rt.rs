@@ -1,0 +1,140 @@
+//! Real-time scheduling for the control thread: SCHED_FIFO, locked memory, absolute-deadline sleep.
+//!
+//! tokio timers have 1 ms granularity and are not for a 1 kHz loop; the control thread sleeps with
+//! `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` so that a late wake-up never shifts later
+//! deadlines, and asks the kernel for a real-time priority when it is allowed to.
+
+use std::io;
+
+/// What the kernel granted when the control thread asked for real-time treatment.
+#[derive(Debug)]
+pub struct RtGrant {
+    /// `Ok(priority)` when the thread runs under SCHED_FIFO, else why not.
+    pub fifo: Result<i32, io::Error>,
+    /// `Ok(())` when all memory is locked (no page faults in the loop), else why not.
+    pub mlock: Result<(), io::Error>,
+}
+
+impl RtGrant {
+    /// One line for the log: what was granted, and how to get the rest.
+    pub fn describe(&self) -> String {
+        let fifo = match &self.fifo {
+            Ok(p) => format!("SCHED_FIFO priority {p}"),
+            Err(e) => format!(
+                "no SCHED_FIFO ({e}); run as root, give the binary CAP_SYS_NICE or set \
+                 LimitRTPRIO in the systemd unit"
+            ),
+        };
+        let mlock = match &self.mlock {
+            Ok(()) => "memory locked".to_string(),
+            Err(e) => format!("memory not locked ({e}); raise LimitMEMLOCK"),
+        };
+        format!("control thread: {fifo}; {mlock}")
+    }
+
+    /// Whether both requests were granted.
+    pub fn is_full(&self) -> bool {
+        self.fifo.is_ok() && self.mlock.is_ok()
+    }
+}
+
+/// Ask for SCHED_FIFO at `priority` (1..=99) for the calling thread, and lock all current and
+/// future memory of the process. Never fails: what was refused is reported in the result.
+pub fn request_realtime(priority: i32) -> RtGrant {
+    let fifo = {
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: plain syscall wrapper on the current thread with a valid parameter struct.
+        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        if rc == 0 {
+            Ok(priority)
+        } else {
+            Err(io::Error::from_raw_os_error(rc))
+        }
+    };
+    // SAFETY: mlockall takes flags only.
+    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    let mlock = if rc == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    };
+    RtGrant { fifo, mlock }
+}
+
+/// Nanoseconds on CLOCK_MONOTONIC: the control loop's time base.
+pub fn monotonic_ns() -> u64 {
+    clock_ns(libc::CLOCK_MONOTONIC)
+}
+
+/// Nanoseconds since the Unix epoch (CLOCK_REALTIME): the time base of OSC timetags and MCAP logs.
+pub fn unix_ns() -> u64 {
+    clock_ns(libc::CLOCK_REALTIME)
+}
+
+fn clock_ns(clock: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: ts is a valid out pointer; both clocks always exist on Linux.
+    unsafe { libc::clock_gettime(clock, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleep until CLOCK_MONOTONIC reads `deadline_ns`; returns at once if it has passed.
+/// Interrupted sleeps (signals) resume towards the same absolute deadline.
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: ts is valid; the remaining-time pointer may be null with TIMER_ABSTIME.
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if rc != libc::EINTR {
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn absolute_sleep_reaches_its_deadline_and_not_much_later() {
+        let start = monotonic_ns();
+        let deadline = start + 3_000_000;
+        sleep_until_ns(deadline);
+        let woke = monotonic_ns();
+        assert!(woke >= deadline, "woke {} ns early", deadline - woke);
+        assert!(woke - deadline < 50_000_000, "woke {} ns late", woke - deadline);
+    }
+
+    #[test]
+    fn a_passed_deadline_returns_at_once() {
+        let start = monotonic_ns();
+        sleep_until_ns(start.saturating_sub(1_000_000));
+        assert!(monotonic_ns() - start < 5_000_000);
+    }
+
+    #[test]
+    fn grant_description_names_the_fix_when_refused() {
+        let g = RtGrant {
+            fifo: Err(io::Error::from_raw_os_error(libc::EPERM)),
+            mlock: Ok(()),
+        };
+        let d = g.describe();
+        assert!(d.contains("CAP_SYS_NICE"), "{d}");
+        assert!(!g.is_full());
+    }
+}

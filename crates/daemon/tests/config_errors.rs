@@ -1,0 +1,205 @@
+//! Every class of bad configuration is refused with `file:line:col: message` pointing at the
+//! offending value; the built-in and example configurations are valid.
+
+use std::path::Path;
+
+use thirdarm_daemon::config::{BusPort, Config, ConfigError, ShaperType};
+
+/// A valid base config with the 3rdArm's 4 joints; tests edit one line of it.
+const BASE: &str = r#"[bus]
+port = "/dev/ttyUSB0"
+baud = 1000000
+return_delay_us = 0
+[loop]
+rate_hz = 1000
+state_hz = 200
+[[joint]]
+name = "shoulder"
+id = 1
+min = -1.2
+max = 1.6
+max_velocity = 3.45
+shaper = { type = "zvd", wn = 9.62, zeta = 0.1 }
+[[joint]]
+name = "stick"
+id = 4
+min = -0.8
+max = 0.8
+max_velocity = 6.0
+[[note]]
+note = 38
+pose = { shoulder = 0.35 }
+strike = { joint = "stick", down = 0.6, hold_ms = 40 }
+"#;
+
+/// `BASE` with the first line containing `from` replaced by `to`.
+fn edit(from: &str, to: &str) -> String {
+    assert!(BASE.contains(from), "{from} not in BASE");
+    BASE.replacen(from, to, 1)
+}
+
+/// Parse `text` and expect an error at `line:col` whose message contains every fragment.
+fn refused(text: &str, line: usize, col: usize, fragments: &[&str]) -> ConfigError {
+    let e = Config::parse(text, "arm.toml").expect_err("the config should be refused");
+    let rendered = e.to_string();
+    assert!(
+        rendered.starts_with(&format!("arm.toml:{line}:{col}: ")),
+        "wrong position: {rendered}"
+    );
+    for f in fragments {
+        assert!(rendered.contains(f), "message lacks {f:?}: {rendered}");
+    }
+    e
+}
+
+#[test]
+fn the_base_config_is_valid() {
+    let cfg = Config::parse(BASE, "arm.toml").unwrap();
+    assert_eq!(cfg.bus.port, BusPort::Device("/dev/ttyUSB0".into()));
+    assert_eq!(cfg.joints.len(), 2);
+    let sh = cfg.joints[0].shaper.unwrap();
+    assert_eq!((sh.kind, sh.wn, sh.zeta, sh.enabled), (ShaperType::Zvd, 9.62, 0.1, true));
+    let stick = cfg.joint_index("stick").unwrap();
+    assert_eq!(cfg.notes[0].strike.unwrap().joint, stick);
+    assert_eq!(cfg.notes[0].pose, vec![(cfg.joint_index("shoulder").unwrap(), 0.35)]);
+    // Defaults.
+    assert_eq!(cfg.osc.telemetry_hz, 50);
+    assert_eq!(cfg.log.flush_ms, 500);
+    assert_eq!(cfg.sim.mount_joint, cfg.joint_index("shoulder").unwrap());
+    assert_eq!((cfg.sim.mount_wn, cfg.sim.mount_zeta), (9.62, 0.094));
+}
+
+#[test]
+fn unknown_keys_are_refused_everywhere() {
+    refused(&edit("baud = 1000000", "baud = 1000000\nbaudrate = 3"), 4, 1, &["unknown field `baudrate`"]);
+    refused(&edit("max_velocity = 3.45", "max_velocity = 3.45\nspeed = 1"), 14, 1, &["unknown field `speed`"]);
+    refused(&edit("zeta = 0.1 }", "zeta = 0.1, damping = 1 }"), 14, 49, &["unknown field `damping`"]);
+    refused(&format!("{BASE}[extra]\nx = 1\n"), 25, 2, &["unknown field `extra`"]);
+}
+
+#[test]
+fn a_note_naming_a_missing_joint_is_refused() {
+    refused(&edit("pose = { shoulder", "pose = { shouldr"), 23, 10, &["shouldr", "joints are shoulder, stick"]);
+    refused(&edit("joint = \"stick\"", "joint = \"stik\""), 24, 20, &["note 38: strike", "\"stik\""]);
+}
+
+#[test]
+fn repeated_ids_and_names_are_refused() {
+    refused(&edit("id = 4", "id = 1"), 17, 6, &["id 1 is already joint shoulder's"]);
+    refused(&edit("name = \"stick\"", "name = \"shoulder\""), 16, 8, &["\"shoulder\" is used twice"]);
+    refused(&format!("{BASE}[[note]]\nnote = 38\npose = {{ stick = 0.1 }}\n"), 26, 8, &["note 38 is mapped twice"]);
+}
+
+#[test]
+fn reversed_limits_and_rest_outside_them_are_refused() {
+    refused(&edit("max = 1.6", "max = -1.6"), 12, 7, &["max = -1.6 rad is not above min = -1.2 rad"]);
+    refused(&edit("max_velocity = 3.45", "max_velocity = 3.45\nrest = 2.0"), 14, 8, &["rest = 2 rad", "[-1.2, 1.6]"]);
+    refused(&edit("pose = { shoulder = 0.35 }", "pose = { shoulder = 1.7 }"), 23, 21, &["outside joint shoulder's limits"]);
+    refused(&edit("down = 0.6", "down = 0.9"), 24, 36, &["strike.down = 0.9 rad", "[-0.8, 0.8]"]);
+}
+
+#[test]
+fn out_of_range_values_name_the_range() {
+    refused(&edit("id = 4", "id = 253"), 17, 6, &["id = 253", "0..=252"]);
+    refused(&edit("baud = 1000000", "baud = 1000001"), 3, 8, &["1000001", "1000000, 2000000"]);
+    refused(&edit("rate_hz = 1000", "rate_hz = 20000"), 6, 11, &["loop.rate_hz = 20000 Hz", "50..=2000"]);
+    refused(&edit("state_hz = 200", "state_hz = 300"), 7, 12, &["does not divide", "250"]);
+    refused(&edit("min = -1.2", "min = -7"), 11, 7, &["min = -7 rad", "allowed [-3.14159"]);
+    refused(&edit("max_velocity = 6.0", "max_velocity = 0"), 20, 16, &["would never move"]);
+    refused(&edit("return_delay_us = 0", "return_delay_us = 3"), 4, 19, &["multiple of 2 us"]);
+    refused(&edit("hold_ms = 40", "hold_ms = 0"), 24, 51, &["hold_ms = 0 ms", "1..=2000"]);
+    refused(&edit("name = \"stick\"", "name = \"Stick!\""), 16, 8, &["a-z, 0-9"]);
+}
+
+#[test]
+fn non_finite_numbers_are_refused() {
+    refused(&edit("min = -1.2", "min = nan"), 11, 7, &["min = NaN rad"]);
+    refused(&edit("max = 0.8", "max = inf"), 19, 7, &["max = inf rad"]);
+    refused(&edit("wn = 9.62", "wn = inf"), 14, 31, &["shaper wn = inf"]);
+}
+
+#[test]
+fn invalid_shaper_params_are_refused() {
+    refused(&edit("type = \"zvd\"", "type = \"zvx\""), 14, 19, &["unknown shaper type `zvx`", "zv, zvd"]);
+    refused(&edit("zeta = 0.1", "zeta = 1.5"), 14, 44, &["zeta = 1.5", "allowed [0, 1)"]);
+    refused(&edit("wn = 9.62", "wn = -1"), 14, 31, &["wn = -1 rad/s"]);
+    refused(&edit("zeta = 0.1 }", "zeta = 0.1, vtol = 0.05 }"), 14, 56, &["vtol applies only to ei"]);
+    let ei = edit("type = \"zvd\"", "type = \"ei\"").replace("zeta = 0.1 }", "zeta = 0.1, vtol = 0.9 }");
+    refused(&ei, 14, 55, &["vtol = 0.9"]);
+}
+
+#[test]
+fn a_bus_that_cannot_carry_the_rates_is_refused_with_the_fix() {
+    // A full state read every tick, with a USB round trip of 1 ms each: no baud rate helps; point
+    // at state_hz and advise a state rate.
+    let e = refused(&edit("state_hz = 200", "state_hz = 1000"), 7, 12, &["bus cannot carry", "lower loop.state_hz to"]);
+    assert!(!e.message.contains("raise bus.baud"), "{e}");
+    // The advice is right: the suggested state rate is accepted.
+    let advised: u32 = e.message.split("lower loop.state_hz to ").nth(1).unwrap()
+        .split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap();
+    Config::parse(&edit("state_hz = 200", &format!("state_hz = {advised}")), "arm.toml").unwrap();
+    // The factory return delay (500 us) with reads at 200 Hz does not fit either.
+    refused(&edit("return_delay_us = 0", "return_delay_us = 500"), 7, 12, &["return_delay_us = 0"]);
+    // At 57600 baud even the writes do not fit: point at the baud.
+    refused(&edit("baud = 1000000", "baud = 57600"), 3, 8, &["raise bus.baud to 1000000"]);
+}
+
+#[test]
+fn syntax_errors_and_missing_fields_have_positions() {
+    refused(&edit("id = 4", "id = "), 17, 6, &[]);
+    refused(&edit("id = 4\n", ""), 15, 1, &["missing field `id`"]);
+    refused("", 1, 1, &["missing [bus]"]);
+    refused(&edit("id = 4", "id = \"four\""), 17, 6, &["invalid type"]);
+}
+
+#[test]
+fn listen_and_reply_must_differ_and_be_addresses() {
+    let osc = "[osc]\nlisten = \"127.0.0.1:7400\"\nreply = \"127.0.0.1:7400\"\n";
+    refused(&format!("{BASE}{osc}"), 27, 9, &["is the listen address"]);
+    let osc = "[osc]\nlisten = \"localhost\"\n";
+    refused(&format!("{BASE}{osc}"), 26, 10, &["not an ip:port"]);
+}
+
+#[test]
+fn load_reports_the_path_and_missing_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, edit("id = 4", "id = 1")).unwrap();
+    let e = Config::load(&path).unwrap_err().to_string();
+    assert!(e.starts_with(&format!("{}:17:6: ", path.display())), "{e}");
+    let e = Config::load(&dir.path().join("none.toml")).unwrap_err().to_string();
+    assert!(e.contains("none.toml: cannot read the config"), "{e}");
+}
+
+#[test]
+fn builtin_sim_config_is_the_3rdarm() {
+    let cfg = Config::builtin_sim();
+    assert_eq!(cfg.bus.port, BusPort::Sim);
+    let names: Vec<(&str, u8)> = cfg.joints.iter().map(|j| (j.name.as_str(), j.id)).collect();
+    assert_eq!(names, [("shoulder", 1), ("elbow", 2), ("wrist", 3), ("stick", 4)]);
+    let shoulder = &cfg.joints[0];
+    assert_eq!(shoulder.max_velocity, 3.45);
+    let sh = shoulder.shaper.unwrap();
+    assert_eq!((sh.kind, sh.wn, sh.zeta), (ShaperType::Zvd, 9.62, 0.1));
+    let notes: Vec<u8> = cfg.notes.iter().map(|n| n.note).collect();
+    assert_eq!(notes, [38, 42, 46, 49, 51]);
+    assert!(cfg.notes.iter().all(|n| n.strike.map(|s| s.joint) == cfg.joint_index("stick")));
+    assert_eq!(cfg.osc.listen.to_string(), "127.0.0.1:7400");
+    assert_eq!(cfg.osc.reply.to_string(), "127.0.0.1:7401");
+    assert_eq!(cfg.log.dir, Path::new("logs"));
+    assert_eq!(cfg.control_loop.rate_hz, 1000);
+    assert_eq!(cfg.control_loop.ticks_per_state(), 5);
+    // The effective config serialises for the log's /config topic.
+    let json = serde_json::to_value(&cfg).unwrap();
+    assert_eq!(json["loop"]["rate_hz"], 1000);
+    assert_eq!(json["bus"]["port"], "sim");
+    assert_eq!(json["joints"][0]["shaper"]["type"], "zvd");
+}
+
+#[test]
+fn the_example_config_is_valid() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/thirdarm.toml");
+    let cfg = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(cfg.bus.port, BusPort::Device(_)));
+    assert_eq!(cfg.joints.len(), 4);
+}

@@ -1,0 +1,343 @@
+//! The simulated bus: servos behind one decoder, the broadcast and status-return rules, reply
+//! timing from return delays and the baud rate, and fault injection.
+
+use super::servo::SimServo;
+use super::{HornLoad, SimServoConfig};
+use crate::instruction::{BulkReadEntry, Instruction};
+use crate::packet::BROADCAST_ID;
+use crate::status::{ErrorField, ErrorNumber, Status};
+use crate::transport::wire_time;
+use crate::Decoder;
+use std::time::Duration;
+
+/// Turnaround of the servo firmware before its return delay starts (REFERENCE: about 50 us).
+const FIRMWARE_TURNAROUND: Duration = Duration::from_micros(50);
+
+/// A reply the servos put on the bus, `delay` after the end of the instruction that caused it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ScheduledReply {
+    /// From the end of the instruction to the first byte of this reply.
+    pub delay: Duration,
+    /// The reply's bytes (after any injected fault).
+    pub bytes: Vec<u8>,
+}
+
+/// Counters of the bus.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SimStats {
+    /// Instruction packets decoded.
+    pub packets: u64,
+    /// Decoder errors (bad CRC, bad header) seen by the servos.
+    pub rx_errors: u64,
+    /// Replies sent.
+    pub replies: u64,
+    /// Time the bus was busy: every byte at 10 bits / baud, plus return delays.
+    pub busy: Duration,
+}
+
+#[derive(Debug, Default)]
+struct Faults {
+    silent: Vec<u8>,
+    corrupt_next: u32,
+    drop_next: u32,
+    byte_error_rate: f64,
+    rng: u64,
+}
+
+impl Faults {
+    fn next_random(&mut self) -> f64 {
+        // xorshift64*
+        self.rng ^= self.rng >> 12;
+        self.rng ^= self.rng << 25;
+        self.rng ^= self.rng >> 27;
+        (self.rng.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Apply the faults to one reply; None when it is dropped.
+    fn apply(&mut self, mut bytes: Vec<u8>) -> Option<Vec<u8>> {
+        if self.drop_next > 0 {
+            self.drop_next -= 1;
+            return None;
+        }
+        if self.corrupt_next > 0 {
+            self.corrupt_next -= 1;
+            let mid = bytes.len() / 2;
+            bytes[mid] ^= 0x5A;
+        }
+        if self.byte_error_rate > 0.0 {
+            for i in 0..bytes.len() {
+                if self.next_random() < self.byte_error_rate {
+                    bytes[i] ^= 1 << (self.rng % 8);
+                }
+            }
+        }
+        Some(bytes)
+    }
+}
+
+/// Simulated MX-64(2.0) servos on one bus.
+///
+/// Bytes from the host go to [`SimBus::receive`], which decodes them and schedules the
+/// servos' replies; [`SimBus::advance`] moves the servos in simulated time. The real-time pty
+/// front calls both from wall-clock time; tests use [`SimBus::transact`], which plays the role
+/// of the wire and advances the virtual clock by the bus time of the exchange.
+#[derive(Debug)]
+pub struct SimBus {
+    servos: Vec<SimServo>,
+    decoder: Box<Decoder<1024>>,
+    baud: u32,
+    now: Duration,
+    faults: Faults,
+    stats: SimStats,
+}
+
+impl SimBus {
+    /// Servos built from `configs`, at `baud` bits/s.
+    pub fn new(configs: &[SimServoConfig], baud: u32) -> Self {
+        SimBus {
+            servos: configs.iter().map(|c| SimServo::new(*c)).collect(),
+            decoder: Box::new(Decoder::new()),
+            baud: baud.max(1),
+            now: Duration::ZERO,
+            faults: Faults { rng: 0x2545_F491, ..Faults::default() },
+            stats: SimStats::default(),
+        }
+    }
+
+    /// Bits per second on the wire.
+    pub fn baud(&self) -> u32 {
+        self.baud
+    }
+
+    /// Simulated time since the start.
+    pub fn now(&self) -> Duration {
+        self.now
+    }
+
+    /// The bus counters.
+    pub fn stats(&self) -> SimStats {
+        self.stats
+    }
+
+    /// The servo with `id`.
+    pub fn servo(&self, id: u8) -> Option<&SimServo> {
+        self.servos.iter().find(|s| s.id() == id)
+    }
+
+    /// The servo with `id`, to change.
+    pub fn servo_mut(&mut self, id: u8) -> Option<&mut SimServo> {
+        self.servos.iter_mut().find(|s| s.id() == id)
+    }
+
+    /// Put a load on the horn of `id`; false when there is no such servo.
+    pub fn set_load(&mut self, id: u8, load: Box<dyn HornLoad>) -> bool {
+        self.servo_mut(id).map(|s| s.set_load(load)).is_some()
+    }
+
+    /// Fault: `id` stops answering (true) or answers again (false).
+    pub fn set_silent(&mut self, id: u8, silent: bool) {
+        self.faults.silent.retain(|&x| x != id);
+        if silent {
+            self.faults.silent.push(id);
+        }
+    }
+
+    /// Fault: damage one byte in each of the next `n` replies (their CRC fails).
+    pub fn corrupt_next_replies(&mut self, n: u32) {
+        self.faults.corrupt_next = n;
+    }
+
+    /// Fault: swallow the next `n` replies.
+    pub fn drop_next_replies(&mut self, n: u32) {
+        self.faults.drop_next = n;
+    }
+
+    /// Fault: flip a random bit of each reply byte with probability `rate` (seeded, repeatable).
+    pub fn set_byte_error_rate(&mut self, rate: f64, seed: u64) {
+        self.faults.byte_error_rate = if rate.is_finite() { rate.clamp(0.0, 1.0) } else { 0.0 };
+        self.faults.rng = seed | 1;
+    }
+
+    /// Fault: latch hardware error `bits` in `id` (alert bit until reboot); false if no such servo.
+    pub fn inject_hardware_error(&mut self, id: u8, bits: u8) -> bool {
+        self.servo_mut(id).map(|s| s.inject_hardware_error(bits)).is_some()
+    }
+
+    /// Drop a partly received packet (a gap over 1.5 ms between bytes makes servos do this).
+    pub fn reset_receiver(&mut self) {
+        self.decoder.reset();
+    }
+
+    /// Advance every servo by `dt` of simulated time.
+    pub fn advance(&mut self, dt: Duration) {
+        self.now += dt;
+        for s in &mut self.servos {
+            s.advance(dt);
+        }
+    }
+
+    /// The in-memory link: send `request` bytes, get every reply byte back, with the virtual
+    /// clock advanced by the bus time (request and replies on the wire, return delays).
+    pub fn transact(&mut self, request: &[u8]) -> Vec<u8> {
+        let mut replies = Vec::new();
+        self.advance(wire_time(request.len(), self.baud));
+        self.receive(request, &mut replies);
+        let mut out = Vec::new();
+        let mut t = Duration::ZERO;
+        for r in replies {
+            t = r.delay + wire_time(r.bytes.len(), self.baud);
+            out.extend_from_slice(&r.bytes);
+        }
+        self.advance(t);
+        out
+    }
+
+    /// Decode `bytes` from the host and schedule the replies of every complete packet.
+    pub fn receive(&mut self, bytes: &[u8], out: &mut Vec<ScheduledReply>) {
+        self.stats.busy += wire_time(bytes.len(), self.baud);
+        let mut input = bytes;
+        let mut packets = Vec::new();
+        while let Some(r) = self.decoder.decode(&mut input) {
+            match r.and_then(|f| f.instruction_packet().map(|_| f.bytes().to_vec())) {
+                Ok(p) => packets.push(p),
+                Err(_) => self.stats.rx_errors += 1,
+            }
+        }
+        for p in packets {
+            self.stats.packets += 1;
+            self.execute(&p, out);
+        }
+    }
+
+    fn execute(&mut self, packet: &[u8], out: &mut Vec<ScheduledReply>) {
+        let mut d: Decoder<1024> = Decoder::new();
+        let mut input = packet;
+        let Some(Ok(frame)) = d.decode(&mut input) else { return };
+        let Ok(p) = frame.instruction_packet() else { return };
+        let broadcast = p.id == BROADCAST_ID;
+        for s in self.servos.iter_mut().filter(|s| broadcast || s.id() == p.id) {
+            s.saw_packet();
+        }
+        // (id, ERR, params) in reply order.
+        let mut replies: Vec<(u8, ErrorField, Vec<u8>)> = Vec::new();
+        match p.instruction {
+            Instruction::SyncRead { address, length, ids } => {
+                for &id in ids {
+                    if let Some(s) = self.servo(id).filter(|s| s.status_return_level() >= 1) {
+                        replies.push(read_reply(s, address, length));
+                    }
+                }
+            }
+            Instruction::BulkRead(b) => {
+                for BulkReadEntry { id, address, length } in b.iter() {
+                    if let Some(s) = self.servo(id).filter(|s| s.status_return_level() >= 1) {
+                        replies.push(read_reply(s, address, length));
+                    }
+                }
+            }
+            Instruction::SyncWrite(w) => {
+                for (id, data) in w.iter() {
+                    if let Some(s) = self.servo_mut(id) {
+                        if s.check_write(w.address(), data).is_ok() {
+                            s.apply_write(w.address(), data);
+                        }
+                    }
+                }
+            }
+            Instruction::BulkWrite(w) => {
+                for (id, address, data) in w.iter() {
+                    if let Some(s) = self.servo_mut(id) {
+                        if s.check_write(address, data).is_ok() {
+                            s.apply_write(address, data);
+                        }
+                    }
+                }
+            }
+            // Not supported by the MX-64(2.0): ignored (they are broadcast, so never answered).
+            Instruction::FastSyncRead { .. } | Instruction::FastBulkRead(_) => {}
+            ins => {
+                let mut order: Vec<u8> = self.servos.iter().map(|s| s.id()).filter(|&id| broadcast || id == p.id).collect();
+                order.sort_unstable();
+                for id in order {
+                    let Some(s) = self.servo_mut(id) else { continue };
+                    // The level in force when the packet arrived decides, even if it changes it.
+                    let level_now = s.status_return_level();
+                    let (err, params, level) = unicast(s, &ins);
+                    let answers = match ins {
+                        Instruction::Ping => true,
+                        _ => !broadcast && level_now >= level,
+                    };
+                    let alert = s.alert();
+                    if answers {
+                        replies.push((id, ErrorField { alert, error: err }, params));
+                    }
+                    if ins == Instruction::Reboot && err.is_none() {
+                        s.reboot();
+                    }
+                }
+            }
+        }
+        let mut t = Duration::ZERO;
+        for (id, error, params) in replies {
+            if self.faults.silent.contains(&id) {
+                continue;
+            }
+            let delay = self.servo(id).map(|s| s.return_delay()).unwrap_or_default() + FIRMWARE_TURNAROUND;
+            let mut buf = vec![0u8; 2 * params.len() + 16];
+            let Ok(n) = (Status { id, error, params: &params }).emit(&mut buf) else { continue };
+            buf.truncate(n);
+            t += delay;
+            self.stats.busy += delay;
+            if let Some(bytes) = self.faults.apply(buf) {
+                self.stats.busy += wire_time(bytes.len(), self.baud);
+                self.stats.replies += 1;
+                let len = bytes.len();
+                out.push(ScheduledReply { delay: t, bytes });
+                t += wire_time(len, self.baud);
+            }
+        }
+    }
+}
+
+fn read_reply(s: &SimServo, address: u16, length: u16) -> (u8, ErrorField, Vec<u8>) {
+    let alert = s.alert();
+    match s.check_read(address, length) {
+        Ok(()) => (s.id(), ErrorField { alert, error: None }, s.read(address, length).to_vec()),
+        Err(e) => (s.id(), ErrorField { alert, error: Some(e) }, Vec::new()),
+    }
+}
+
+/// Execute a single-servo instruction: (error, reply parameters, status return level needed).
+fn unicast(s: &mut SimServo, ins: &Instruction<'_>) -> (Option<ErrorNumber>, Vec<u8>, u8) {
+    let res = |r: Result<(), ErrorNumber>| r.err();
+    match *ins {
+        Instruction::Ping => {
+            let mut p = s.read(0, 2).to_vec();
+            p.push(s.table()[6]);
+            (None, p, 0)
+        }
+        Instruction::Read { address, length } => match s.check_read(address, length) {
+            Ok(()) => (None, s.read(address, length).to_vec(), 1),
+            Err(e) => (Some(e), Vec::new(), 1),
+        },
+        Instruction::Write { address, data } => {
+            let r = s.check_write(address, data);
+            if r.is_ok() {
+                s.apply_write(address, data);
+            }
+            (res(r), Vec::new(), 2)
+        }
+        Instruction::RegWrite { address, data } => {
+            let r = s.check_write(address, data);
+            if r.is_ok() {
+                s.register_write(address, data);
+            }
+            (res(r), Vec::new(), 2)
+        }
+        Instruction::Action => (res(s.action()), Vec::new(), 2),
+        Instruction::Reboot => (None, Vec::new(), 2),
+        Instruction::FactoryReset(m) => (res(s.factory_reset(m)), Vec::new(), 2),
+        Instruction::ClearMultiTurn => (res(s.clear_multi_turn()), Vec::new(), 2),
+        _ => (Some(ErrorNumber::Instruction), Vec::new(), 2),
+    }
+}

@@ -1,0 +1,64 @@
+//! A simulated bus of MX-64(2.0) servos, speaking the same codec as the host.
+//!
+//! - [`SimBus`]: the servos, their control tables and physics, fault injection and bus-time
+//!   accounting; a deterministic state machine driven by bytes in and time passed in, so tests
+//!   run on a virtual clock with no sleeps ([`SimBus::transact`] is the in-memory byte link).
+//! - [`PtySim`]: the same bus served in real time on a pseudo-terminal that any program opens
+//!   as a serial port.
+//! - [`HornLoad`]: the load on each horn (the daemon plugs the arm's elastic mount in here).
+
+mod bus;
+mod motion;
+mod pty;
+mod servo;
+
+pub use bus::{ScheduledReply, SimBus, SimStats};
+pub use motion::{MotorModel, Profile};
+pub use pty::{PtySim, PtySimHandle};
+pub use servo::SimServo;
+
+/// The mechanical load on a servo horn.
+///
+/// Called every physics step (0.25 ms of simulated time) with the horn's state; returns the
+/// torque the load applies to the horn in N·m (positive in the servo's positive direction).
+pub trait HornLoad: Send {
+    /// Advance the load by `dt` seconds given the horn's angle (rad, 0 at tick 2048) and
+    /// velocity (rad/s); return the torque on the horn (N·m).
+    fn step(&mut self, dt: f64, horn_position_rad: f64, horn_velocity_rad_s: f64) -> f64;
+}
+
+/// A free horn.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoLoad;
+
+impl HornLoad for NoLoad {
+    fn step(&mut self, _dt: f64, _p: f64, _v: f64) -> f64 {
+        0.0
+    }
+}
+
+impl<F: FnMut(f64, f64, f64) -> f64 + Send> HornLoad for F {
+    fn step(&mut self, dt: f64, p: f64, v: f64) -> f64 {
+        self(dt, p, v)
+    }
+}
+
+/// How to build one simulated servo.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimServoConfig {
+    /// Its ID (0..=252).
+    pub id: u8,
+    /// Firmware version it reports.
+    pub firmware: u8,
+    /// Horn angle at power-up (rad, 0 at tick 2048).
+    pub initial_position_rad: f64,
+    /// Motor and drive-train constants.
+    pub motor: MotorModel,
+}
+
+impl SimServoConfig {
+    /// An MX-64(2.0) with the given ID, at the centre, with factory defaults.
+    pub fn mx64(id: u8) -> Self {
+        SimServoConfig { id, firmware: 0x29, initial_position_rad: 0.0, motor: MotorModel::MX64_12V }
+    }
+}

@@ -1,0 +1,230 @@
+//! The simulated bus served in real time on a pseudo-terminal, symlinked at a path, so that any
+//! program (this crate's transport, the official SDK, a terminal tool) opens it as a serial port.
+
+use super::{HornLoad, SimBus, SimServoConfig};
+use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+use nix::sys::termios::{cfmakeraw, tcgetattr, tcsetattr, SetArg};
+use std::fs::File;
+use std::io::{self, Read, Write};
+use std::os::fd::{AsFd, OwnedFd};
+use std::path::{Path, PathBuf};
+use std::sync::{mpsc, Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// A gap longer than this between bytes makes the servos drop a partial packet.
+const INTER_BYTE_TIMEOUT: Duration = Duration::from_micros(1500);
+
+/// The pty pair and the symlink pointing at its slave side.
+struct Pty {
+    master: File,
+    /// Held open so that the master never sees a hang-up between clients.
+    _slave: OwnedFd,
+    link: PathBuf,
+}
+
+impl Pty {
+    fn open(link: &Path) -> io::Result<Pty> {
+        let pair = nix::pty::openpty(None, None).map_err(io::Error::from)?;
+        let mut t = tcgetattr(pair.slave.as_fd()).map_err(io::Error::from)?;
+        cfmakeraw(&mut t);
+        tcsetattr(pair.slave.as_fd(), SetArg::TCSANOW, &t).map_err(io::Error::from)?;
+        let name = nix::unistd::ttyname(pair.slave.as_fd()).map_err(io::Error::from)?;
+        match std::fs::symlink_metadata(link) {
+            Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(link)?,
+            Ok(_) => {
+                return Err(io::Error::new(io::ErrorKind::AlreadyExists, format!("{} exists and is not a symlink", link.display())))
+            }
+            Err(_) => {}
+        }
+        std::os::unix::fs::symlink(&name, link)?;
+        Ok(Pty { master: File::from(pair.master), _slave: pair.slave, link: link.to_owned() })
+    }
+}
+
+impl Drop for Pty {
+    fn drop(&mut self) {
+        // Best effort: the link may already have been replaced by someone else.
+        let _ = std::fs::remove_file(&self.link);
+    }
+}
+
+enum Command {
+    Vanish(mpsc::Sender<io::Result<()>>),
+    Reappear(mpsc::Sender<io::Result<()>>),
+    Stop,
+}
+
+/// Starts a real-time simulated bus on a pty.
+#[derive(Debug, Clone, Copy)]
+pub struct PtySim;
+
+impl PtySim {
+    /// Serve `servos` at `baud` on a new pty symlinked at `link` (replacing a stale symlink),
+    /// with `loads` on the horns of the given IDs. Returns once the path can be opened.
+    pub fn spawn(link: impl AsRef<Path>, servos: Vec<SimServoConfig>, baud: u32, loads: Vec<(u8, Box<dyn HornLoad>)>) -> io::Result<PtySimHandle> {
+        let link = link.as_ref().to_owned();
+        let mut bus = SimBus::new(&servos, baud);
+        for (id, load) in loads {
+            if !bus.set_load(id, load) {
+                return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("load for id {id}, which is not simulated")));
+            }
+        }
+        let bus = Arc::new(Mutex::new(bus));
+        let pty = Pty::open(&link)?;
+        let (tx, rx) = mpsc::channel();
+        let thread_bus = Arc::clone(&bus);
+        let thread_link = link.clone();
+        let thread = std::thread::Builder::new()
+            .name("dxl-pty-sim".into())
+            .spawn(move || serve(Some(pty), &thread_link, &thread_bus, &rx))?;
+        Ok(PtySimHandle { link, bus, commands: tx, thread: Some(thread) })
+    }
+}
+
+/// Control of a running [`PtySim`]; dropping it stops the simulation and removes the link.
+pub struct PtySimHandle {
+    link: PathBuf,
+    bus: Arc<Mutex<SimBus>>,
+    commands: mpsc::Sender<Command>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for PtySimHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PtySimHandle").field("link", &self.link).finish_non_exhaustive()
+    }
+}
+
+fn lock(bus: &Mutex<SimBus>) -> MutexGuard<'_, SimBus> {
+    bus.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl PtySimHandle {
+    /// The symlink a client opens.
+    pub fn path(&self) -> &Path {
+        &self.link
+    }
+
+    /// Run `f` on the simulated bus (inspect servos, inject faults) between transactions.
+    pub fn with_bus<R>(&self, f: impl FnOnce(&mut SimBus) -> R) -> R {
+        f(&mut lock(&self.bus))
+    }
+
+    /// Latch hardware error `bits` in `id`; false when there is no such servo.
+    pub fn inject_hardware_error(&self, id: u8, bits: u8) -> bool {
+        self.with_bus(|b| b.inject_hardware_error(id, bits))
+    }
+
+    /// Make `id` silent or answer again.
+    pub fn set_silent(&self, id: u8, silent: bool) {
+        self.with_bus(|b| b.set_silent(id, silent));
+    }
+
+    /// Damage the next `n` replies.
+    pub fn corrupt_next_replies(&self, n: u32) {
+        self.with_bus(|b| b.corrupt_next_replies(n));
+    }
+
+    fn command(&self, make: impl FnOnce(mpsc::Sender<io::Result<()>>) -> Command) -> io::Result<()> {
+        let (tx, rx) = mpsc::channel();
+        self.commands.send(make(tx)).map_err(|_| io::Error::other("simulator thread ended"))?;
+        rx.recv().map_err(|_| io::Error::other("simulator thread ended"))?
+    }
+
+    /// The cable is pulled: the pty closes (clients get errors) and the path disappears.
+    pub fn vanish(&self) -> io::Result<()> {
+        self.command(Command::Vanish)
+    }
+
+    /// Plugged back: a new pty at the same path; the servos kept their state.
+    pub fn reappear(&self) -> io::Result<()> {
+        self.command(Command::Reappear)
+    }
+
+    /// Stop serving and remove the link.
+    pub fn shutdown(mut self) {
+        self.stop();
+    }
+
+    fn stop(&mut self) {
+        let _ = self.commands.send(Command::Stop);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for PtySimHandle {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// The server loop: read host bytes, let the bus schedule replies, write them at their time,
+/// advance the servos with the wall clock.
+fn serve(mut pty: Option<Pty>, link: &Path, bus: &Mutex<SimBus>, commands: &mpsc::Receiver<Command>) {
+    let mut last_advance = Instant::now();
+    let mut last_byte = Instant::now();
+    let mut buf = [0u8; 512];
+    let mut replies = Vec::new();
+    loop {
+        while let Ok(c) = commands.try_recv() {
+            match c {
+                Command::Stop => return,
+                Command::Vanish(done) => {
+                    pty = None;
+                    let _ = done.send(Ok(()));
+                }
+                Command::Reappear(done) => {
+                    let r = if pty.is_some() { Ok(()) } else { Pty::open(link).map(|p| pty = Some(p)) };
+                    let _ = done.send(r);
+                }
+            }
+        }
+        let now = Instant::now();
+        lock(bus).advance(now - last_advance);
+        last_advance = now;
+        let Some(p) = pty.as_mut() else {
+            std::thread::sleep(Duration::from_millis(1));
+            continue;
+        };
+        let readable = {
+            let mut fds = [PollFd::new(p.master.as_fd(), PollFlags::POLLIN)];
+            matches!(poll(&mut fds, PollTimeout::from(1u8)), Ok(n) if n > 0)
+                && fds[0].revents().is_some_and(|r| r.contains(PollFlags::POLLIN))
+        };
+        if !readable {
+            continue;
+        }
+        let n = match p.master.read(&mut buf) {
+            Ok(n) => n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted || e.kind() == io::ErrorKind::WouldBlock => continue,
+            Err(_) => {
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            }
+        };
+        let arrived = Instant::now();
+        replies.clear();
+        {
+            let mut b = lock(bus);
+            b.advance(arrived - last_advance);
+            last_advance = arrived;
+            if arrived - last_byte > INTER_BYTE_TIMEOUT {
+                b.reset_receiver();
+            }
+            b.receive(&buf[..n], &mut replies);
+        }
+        last_byte = arrived;
+        for r in &replies {
+            let at = arrived + r.delay;
+            let now = Instant::now();
+            if at > now {
+                std::thread::sleep(at - now);
+            }
+            // A client that went away leaves nobody to read; the bytes are lost as on a wire.
+            let _ = p.master.write_all(&r.bytes);
+        }
+    }
+}

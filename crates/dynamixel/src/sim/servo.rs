@@ -1,0 +1,433 @@
+//! One simulated MX-64(2.0): its control table, the firmware's rules for each instruction, and
+//! its motion.
+
+use super::motion::{MotorModel, Profile, Trajectory};
+use super::{HornLoad, NoLoad, SimServoConfig};
+use crate::instruction::ResetMode;
+use crate::status::ErrorNumber;
+use crate::table::{mx64, Access, Area, Register, CENTER_TICK, RAD_PER_TICK, RAD_S_PER_VELOCITY_UNIT, TABLE_LEN};
+use std::time::Duration;
+
+/// Physics steps per millisecond (the servo's own control period is 1 ms).
+const SUBSTEPS: u32 = 4;
+/// Bus watchdog unit.
+const WATCHDOG_UNIT: Duration = Duration::from_millis(20);
+/// The watchdog register's value once it has expired.
+const WATCHDOG_EXPIRED: u8 = 0xFF;
+/// Position error (ticks) within which a finished move counts as arrived.
+const IN_POSITION_TICKS: f64 = 20.0;
+
+/// The registers whose writes the bus watchdog blocks once expired.
+const GOAL_REGISTERS: core::ops::Range<u16> = 100..120;
+
+/// A simulated MX-64(2.0).
+pub struct SimServo {
+    table: [u8; TABLE_LEN],
+    registered: Option<(u16, Vec<u8>)>,
+    motor: MotorModel,
+    /// Horn angle (rad, 0 at tick 2048) and velocity (rad/s).
+    theta: f64,
+    omega: f64,
+    traj: Trajectory,
+    /// Move distance at the last goal change (time-based profiles are planned from it).
+    move_distance: f64,
+    load: Box<dyn HornLoad>,
+    /// Simulated time of this servo (ms resolution for the realtime tick).
+    now: Duration,
+    /// Time left over below one 1 ms control period.
+    pending: Duration,
+    /// When the last packet for this servo arrived (bus watchdog).
+    last_packet: Duration,
+    motor_torque: f64,
+    pwm: f64,
+}
+
+impl core::fmt::Debug for SimServo {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("SimServo")
+            .field("id", &self.id())
+            .field("theta", &self.theta)
+            .field("goal", &self.get(&mx64::GOAL_POSITION))
+            .finish_non_exhaustive()
+    }
+}
+
+fn factory_table(id: u8, firmware: u8) -> [u8; TABLE_LEN] {
+    let mut t = [0u8; TABLE_LEN];
+    for r in mx64::ALL {
+        put(&mut t, r, r.default);
+    }
+    put(&mut t, &mx64::ID, i64::from(id));
+    put(&mut t, &mx64::FIRMWARE_VERSION, i64::from(firmware));
+    t
+}
+
+fn put(t: &mut [u8; TABLE_LEN], r: &Register, v: i64) {
+    let a = usize::from(r.address);
+    t[a..a + usize::from(r.size)].copy_from_slice(&r.encode(v)[..usize::from(r.size)]);
+}
+
+impl SimServo {
+    /// A servo with factory defaults, at rest.
+    pub fn new(config: SimServoConfig) -> Self {
+        let mut s = SimServo {
+            table: factory_table(config.id, config.firmware),
+            registered: None,
+            motor: config.motor,
+            theta: config.initial_position_rad,
+            omega: 0.0,
+            traj: Trajectory::default(),
+            move_distance: 0.0,
+            load: Box::new(NoLoad),
+            now: Duration::ZERO,
+            pending: Duration::ZERO,
+            last_packet: Duration::ZERO,
+            motor_torque: 0.0,
+            pwm: 0.0,
+        };
+        s.hold_here();
+        s.publish();
+        s
+    }
+
+    /// Replace the load on the horn.
+    pub fn set_load(&mut self, load: Box<dyn HornLoad>) {
+        self.load = load;
+    }
+
+    /// Its ID (address 7).
+    pub fn id(&self) -> u8 {
+        self.table[7]
+    }
+
+    /// A register's value.
+    pub fn get(&self, r: &Register) -> i64 {
+        r.decode(&self.table[usize::from(r.address)..]).unwrap_or(0)
+    }
+
+    fn set(&mut self, r: &Register, v: i64) {
+        put(&mut self.table, r, v);
+    }
+
+    /// The control table bytes.
+    pub fn table(&self) -> &[u8; TABLE_LEN] {
+        &self.table
+    }
+
+    /// Horn angle (rad, 0 at tick 2048).
+    pub fn position_rad(&self) -> f64 {
+        self.theta
+    }
+
+    /// Horn velocity (rad/s).
+    pub fn velocity_rad_s(&self) -> f64 {
+        self.omega
+    }
+
+    /// True while torque is on.
+    pub fn torque_on(&self) -> bool {
+        self.table[64] != 0
+    }
+
+    /// The ERR byte's alert bit: a hardware error is latched.
+    pub fn alert(&self) -> bool {
+        self.table[70] != 0
+    }
+
+    /// Status Return Level (0 ping only, 1 + reads, 2 all).
+    pub fn status_return_level(&self) -> u8 {
+        self.table[68]
+    }
+
+    /// Return delay (address 9, 2 us units).
+    pub fn return_delay(&self) -> Duration {
+        Duration::from_micros(2 * u64::from(self.table[9]))
+    }
+
+    /// Latch hardware error bits (as the firmware does on a fault): the alert bit appears in
+    /// every reply, and torque goes off when a bit is in the Shutdown mask, until reboot.
+    pub fn inject_hardware_error(&mut self, bits: u8) {
+        self.table[70] |= bits;
+        if bits & self.table[63] != 0 {
+            self.table[64] = 0;
+        }
+    }
+
+    /// A packet for this servo (or broadcast) arrived: feeds the bus watchdog.
+    pub fn saw_packet(&mut self) {
+        self.last_packet = self.now;
+    }
+
+    fn watchdog_expired(&self) -> bool {
+        self.table[98] == WATCHDOG_EXPIRED
+    }
+
+    fn goal_ticks(&self) -> f64 {
+        self.get(&mx64::GOAL_POSITION) as f64
+    }
+
+    fn present_ticks(&self) -> f64 {
+        self.theta / RAD_PER_TICK + f64::from(CENTER_TICK)
+    }
+
+    /// Make the present position the goal and the reference (torque on, reboot, watchdog).
+    fn hold_here(&mut self) {
+        let p = self.present_ticks().round();
+        self.traj = Trajectory::at_rest(p);
+        self.set(&mx64::GOAL_POSITION, p as i64);
+    }
+
+    fn profile(&self) -> Profile {
+        let (v, a) = (self.get(&mx64::PROFILE_VELOCITY) as u32, self.get(&mx64::PROFILE_ACCELERATION) as u32);
+        if self.table[10] & 0b100 != 0 {
+            Profile::time_based(v, a, self.move_distance)
+        } else {
+            Profile::velocity_based(v, a)
+        }
+    }
+
+    /// Check a read of `length` bytes at `address`.
+    pub fn check_read(&self, address: u16, length: u16) -> Result<(), ErrorNumber> {
+        if length == 0 {
+            return Err(ErrorNumber::DataLength);
+        }
+        if usize::from(address) + usize::from(length) > TABLE_LEN {
+            return Err(ErrorNumber::Access);
+        }
+        Ok(())
+    }
+
+    /// The bytes of a read (checked with [`SimServo::check_read`] first).
+    pub fn read(&self, address: u16, length: u16) -> &[u8] {
+        let a = usize::from(address);
+        &self.table[a..a + usize::from(length)]
+    }
+
+    /// Check a write the way the firmware does: the table's end and read-only bytes (access),
+    /// EEPROM with torque on (access), a register cut in two (data length), each register's
+    /// range (data range), limits set in other registers (data limit), goals after the bus
+    /// watchdog expired (data range).
+    pub fn check_write(&self, address: u16, data: &[u8]) -> Result<(), ErrorNumber> {
+        let end = usize::from(address) + data.len();
+        if data.is_empty() {
+            return Err(ErrorNumber::DataLength);
+        }
+        if end > TABLE_LEN {
+            return Err(ErrorNumber::Access);
+        }
+        let end = end as u16;
+        let mut a = address;
+        while a < end {
+            if mx64::is_indirect(a) {
+                a += 1;
+                continue;
+            }
+            let Some(r) = mx64::register_at(a) else { return Err(ErrorNumber::Access) };
+            if r.access == Access::Read || r.area == Area::Eeprom && self.torque_on() {
+                return Err(ErrorNumber::Access);
+            }
+            if r.address < address || r.end() > end {
+                return Err(ErrorNumber::DataLength);
+            }
+            let off = usize::from(r.address - address);
+            let v = r.decode(&data[off..]).ok_or(ErrorNumber::DataLength)?;
+            if !r.range.contains(v) {
+                return Err(ErrorNumber::DataRange);
+            }
+            if GOAL_REGISTERS.contains(&r.address) && self.watchdog_expired() {
+                return Err(ErrorNumber::DataRange);
+            }
+            self.check_limit(r, v)?;
+            a = r.end();
+        }
+        Ok(())
+    }
+
+    fn check_limit(&self, r: &Register, v: i64) -> Result<(), ErrorNumber> {
+        let within = |lim: &Register| v.abs() <= self.get(lim);
+        let ok = match r.address {
+            116 if matches!(self.table[11], 3) => {
+                (self.get(&mx64::MIN_POSITION_LIMIT)..=self.get(&mx64::MAX_POSITION_LIMIT)).contains(&v)
+            }
+            104 => within(&mx64::VELOCITY_LIMIT),
+            102 => within(&mx64::CURRENT_LIMIT),
+            100 => within(&mx64::PWM_LIMIT),
+            108 => within(&mx64::ACCELERATION_LIMIT),
+            64 if v == 1 => self.table[70] == 0,
+            _ => true,
+        };
+        if ok {
+            Ok(())
+        } else if r.address == 64 {
+            Err(ErrorNumber::ResultFail)
+        } else {
+            Err(ErrorNumber::DataLimit)
+        }
+    }
+
+    /// Apply a checked write, with its side effects (torque on holds the present position,
+    /// a new goal restarts the profile from the present reference, watchdog arming).
+    pub fn apply_write(&mut self, address: u16, data: &[u8]) {
+        let torque_was = self.torque_on();
+        let goal_was = self.goal_ticks();
+        let a = usize::from(address);
+        self.table[a..a + data.len()].copy_from_slice(data);
+        let touches = |r: &Register| address < r.end() && r.address < address + data.len() as u16;
+        if !torque_was && self.torque_on() {
+            self.traj = Trajectory::at_rest(self.present_ticks().round());
+        }
+        if touches(&mx64::GOAL_POSITION) && self.goal_ticks() != goal_was {
+            self.move_distance = self.goal_ticks() - self.traj.position;
+        }
+        if touches(&mx64::BUS_WATCHDOG) {
+            self.last_packet = self.now;
+        }
+        if touches(&mx64::OPERATING_MODE) {
+            self.hold_here();
+        }
+    }
+
+    /// Store a reg write (checked) until action.
+    pub fn register_write(&mut self, address: u16, data: &[u8]) {
+        self.registered = Some((address, data.to_vec()));
+        self.table[69] = 1;
+    }
+
+    /// Execute the registered write; false when there was none (instruction error).
+    pub fn action(&mut self) -> Result<(), ErrorNumber> {
+        let (a, d) = self.registered.take().ok_or(ErrorNumber::Instruction)?;
+        self.table[69] = 0;
+        // Checked again: torque or the watchdog may have changed since it was registered.
+        self.check_write(a, &d)?;
+        self.apply_write(a, &d);
+        Ok(())
+    }
+
+    /// Restart: RAM back to defaults (torque off, hardware error cleared), EEPROM kept, the
+    /// horn where it is.
+    pub fn reboot(&mut self) {
+        let keep = self.table[..usize::from(crate::table::RAM_START)].to_vec();
+        let id = self.id();
+        self.table = factory_table(id, self.table[6]);
+        self.table[..keep.len()].copy_from_slice(&keep);
+        self.registered = None;
+        self.omega = 0.0;
+        self.hold_here();
+        self.publish();
+    }
+
+    /// Factory reset (refused with torque on); the ID and baud rate survive as `mode` says.
+    pub fn factory_reset(&mut self, mode: ResetMode) -> Result<(), ErrorNumber> {
+        if self.torque_on() {
+            return Err(ErrorNumber::Access);
+        }
+        let (id, baud) = (self.table[7], self.table[8]);
+        let mut t = factory_table(1, self.table[6]);
+        match mode {
+            ResetMode::All => {}
+            ResetMode::ExceptId => t[7] = id,
+            ResetMode::ExceptIdAndBaud => {
+                t[7] = id;
+                t[8] = baud;
+            }
+        }
+        self.table = t;
+        self.reboot();
+        Ok(())
+    }
+
+    /// Clear the multi-turn count: the present position back into one turn (only at rest).
+    pub fn clear_multi_turn(&mut self) -> Result<(), ErrorNumber> {
+        if self.omega.abs() > 1e-3 || !self.traj.done(self.goal_ticks()) {
+            return Err(ErrorNumber::ResultFail);
+        }
+        let turns = (self.present_ticks() / 4096.0).floor();
+        self.theta -= turns * 4096.0 * RAD_PER_TICK;
+        self.hold_here();
+        self.publish();
+        Ok(())
+    }
+
+    /// Advance simulated time.
+    pub fn advance(&mut self, dt: Duration) {
+        self.pending += dt;
+        while self.pending >= Duration::from_millis(1) {
+            self.pending -= Duration::from_millis(1);
+            self.now += Duration::from_millis(1);
+            self.control_period();
+        }
+    }
+
+    /// One 1 ms control period: watchdog, profile, position loop, physics, registers.
+    fn control_period(&mut self) {
+        let wd = self.table[98];
+        if wd != 0 && wd != WATCHDOG_EXPIRED && self.now - self.last_packet > WATCHDOG_UNIT * u32::from(wd) {
+            self.table[98] = WATCHDOG_EXPIRED;
+            self.hold_here();
+        }
+        let dt = 1e-3;
+        let goal = self.goal_ticks();
+        if self.torque_on() {
+            let profile = self.profile();
+            self.traj.step(goal, profile, dt);
+        }
+        let h = dt / f64::from(SUBSTEPS);
+        for _ in 0..SUBSTEPS {
+            self.pwm = if self.torque_on() { self.drive() } else { 0.0 };
+            let tau_m = self.motor.torque(self.pwm, self.omega);
+            let tau_l = self.load.step(h, self.theta, self.omega);
+            let tau_l = if tau_l.is_finite() { tau_l } else { 0.0 };
+            self.motor_torque = tau_m;
+            self.omega += (tau_m + tau_l) / self.motor.inertia * h;
+            self.theta += self.omega * h;
+        }
+        self.publish();
+    }
+
+    /// The PWM fraction the firmware's loop commands now.
+    fn drive(&self) -> f64 {
+        let limit = self.get(&mx64::PWM_LIMIT) as f64;
+        let raw = match self.table[11] {
+            // Position modes: P + D on the profile's reference, velocity feed-forward through the
+            // motor line so that a cruising profile needs no steady error.
+            3..=5 => {
+                let kp = self.get(&mx64::POSITION_P_GAIN) as f64 / 128.0;
+                let kd = self.get(&mx64::POSITION_D_GAIN) as f64 / 16.0;
+                let e = self.traj.position - self.present_ticks();
+                let ev = (self.traj.velocity * RAD_PER_TICK - self.omega) / RAD_S_PER_VELOCITY_UNIT / 1000.0;
+                let ff = self.traj.velocity * RAD_PER_TICK / self.motor.no_load_speed * 885.0;
+                kp * e + kd * ev + ff
+            }
+            1 => {
+                let kp = self.get(&mx64::VELOCITY_P_GAIN) as f64 / 128.0;
+                let goal = self.get(&mx64::GOAL_VELOCITY) as f64 * RAD_S_PER_VELOCITY_UNIT;
+                goal / self.motor.no_load_speed * 885.0 + kp * (goal - self.omega) / RAD_S_PER_VELOCITY_UNIT
+            }
+            0 => {
+                let i = self.get(&mx64::GOAL_CURRENT) as f64 * crate::table::AMPERE_PER_CURRENT_UNIT;
+                (i / self.motor.stall_current + self.omega / self.motor.no_load_speed) * 885.0
+            }
+            _ => self.get(&mx64::GOAL_PWM) as f64,
+        };
+        raw.clamp(-limit, limit) / 885.0
+    }
+
+    /// Write the present-value registers from the physical state.
+    fn publish(&mut self) {
+        let ticks = |x: f64| x.round().clamp(i32::MIN as f64, i32::MAX as f64) as i64;
+        let vel = |w: f64| ticks(w / RAD_S_PER_VELOCITY_UNIT);
+        let current = self.motor_torque / self.motor.torque_constant() / crate::table::AMPERE_PER_CURRENT_UNIT;
+        self.set(&mx64::PRESENT_POSITION, ticks(self.present_ticks()));
+        self.set(&mx64::PRESENT_VELOCITY, vel(self.omega));
+        self.set(&mx64::PRESENT_CURRENT, ticks(current).clamp(-32768, 32767));
+        self.set(&mx64::PRESENT_PWM, ticks(self.pwm * 885.0));
+        self.set(&mx64::POSITION_TRAJECTORY, ticks(self.traj.position));
+        self.set(&mx64::VELOCITY_TRAJECTORY, vel(self.traj.velocity * RAD_PER_TICK));
+        self.set(&mx64::REALTIME_TICK, (self.now.as_millis() % 32768) as i64);
+        let profiling = !self.traj.done(self.goal_ticks());
+        let moving = profiling || self.get(&mx64::PRESENT_VELOCITY).abs() > self.get(&mx64::MOVING_THRESHOLD);
+        self.set(&mx64::MOVING, i64::from(moving));
+        let arrived = !profiling && (self.goal_ticks() - self.present_ticks()).abs() <= IN_POSITION_TICKS;
+        self.set(&mx64::MOVING_STATUS, i64::from(arrived) | i64::from(profiling) << 1);
+    }
+}

@@ -1,0 +1,539 @@
+//! The host side over a serial port: one transaction at a time, each with a deadline computed
+//! from the bytes on the wire, the baud rate, the servos' return delay and a USB allowance
+//! (not the flat 34 ms of the official SDK).
+//!
+//! Allocation-free variants (`*_into`) exist for the daemon's 1 kHz loop; the others return
+//! owned results for tools and tests. A lost port is [`BusError::Disconnected`]; call
+//! [`Bus::reopen`] when it is back.
+
+use crate::decoder::{Decoder, Frame};
+use crate::instruction::{self, BulkReadEntry, Instruction, ResetMode};
+use crate::packet::BROADCAST_ID;
+use crate::status::ErrorNumber;
+use serialport::{ClearBuffer, SerialPort, TTYPort};
+use std::io::{self, Read, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Bytes of a status packet without parameters.
+pub const STATUS_OVERHEAD: usize = 11;
+/// Largest packet the transport sends or accepts.
+const BUF_LEN: usize = 1024;
+
+/// Time `bytes` take on the wire at `baud` (8N1: 10 bits per byte).
+pub fn wire_time(bytes: usize, baud: u32) -> Duration {
+    Duration::from_nanos((bytes as u64 * 10 * 1_000_000_000).div_ceil(u64::from(baud.max(1))))
+}
+
+/// The parts of a transaction's deadline besides the wire time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Timing {
+    /// Each servo's Return Delay Time (address 9; factory 500 us, 0 for speed).
+    pub return_delay: Duration,
+    /// Firmware turnaround per reply before its return delay (about 50 us).
+    pub turnaround: Duration,
+    /// USB adapter latency on top of everything: an FTDI holds short reads for its
+    /// `latency_timer` (16 ms by default, set 1 ms) and a USB full-speed frame is 1 ms.
+    pub usb_allowance: Duration,
+}
+
+impl Default for Timing {
+    /// Factory return delay, and 2 ms of USB allowance (latency timer at 1 ms plus a frame).
+    fn default() -> Self {
+        Timing {
+            return_delay: Duration::from_micros(500),
+            turnaround: Duration::from_micros(50),
+            usb_allowance: Duration::from_millis(2),
+        }
+    }
+}
+
+/// Why one servo's reply is missing or unusable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ReplyError {
+    /// Nothing arrived before the deadline.
+    #[error("no reply within {0:?}")]
+    Timeout(Duration),
+    /// Bytes arrived but did not make a valid packet (bad CRC, bad header).
+    #[error("corrupt reply: {0}")]
+    Corrupt(crate::Error),
+    /// The servo refused the instruction.
+    #[error("refused: {0}")]
+    Refused(ErrorNumber),
+    /// The reply's parameters have the wrong length.
+    #[error("reply has {got} data bytes, expected {expected}")]
+    Length {
+        /// Bytes expected.
+        expected: usize,
+        /// Bytes received.
+        got: usize,
+    },
+}
+
+/// Why a transaction failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The port could not be opened.
+    #[error("cannot open {path}: {source}")]
+    Open {
+        /// The port's path.
+        path: PathBuf,
+        /// Why.
+        source: serialport::Error,
+    },
+    /// The port went away (cable pulled, adapter reset, simulator gone): reopen it.
+    #[error("serial port {path} lost: {source}")]
+    Disconnected {
+        /// The port's path.
+        path: PathBuf,
+        /// The I/O error that showed it.
+        source: io::Error,
+    },
+    /// One servo's reply is missing or wrong.
+    #[error("id {id}: {error}")]
+    Reply {
+        /// The servo.
+        id: u8,
+        /// What went wrong.
+        error: ReplyError,
+    },
+    /// The request cannot be encoded (bad ID, data too long).
+    #[error("cannot encode request: {0}")]
+    Encode(#[from] crate::Error),
+}
+
+/// A successful reply's ERR alert bit: the servo has a latched hardware error (read address 70).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Ack {
+    /// Bit 7 of ERR.
+    pub alert: bool,
+}
+
+/// What a ping returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PingReply {
+    /// The servo.
+    pub id: u8,
+    /// Model number (311 for an MX-64(2.0)).
+    pub model: u16,
+    /// Firmware version.
+    pub firmware: u8,
+    /// Alert bit.
+    pub alert: bool,
+}
+
+/// One servo's data from a sync or bulk read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReadReply {
+    /// The servo.
+    pub id: u8,
+    /// Alert bit.
+    pub alert: bool,
+    /// The bytes read.
+    pub data: Vec<u8>,
+}
+
+/// A Protocol 2.0 bus on a serial port.
+pub struct Bus {
+    port: Option<TTYPort>,
+    path: PathBuf,
+    baud: u32,
+    timing: Timing,
+    tx: [u8; BUF_LEN],
+    rx: [u8; 256],
+    decoder: Box<Decoder<BUF_LEN>>,
+}
+
+impl std::fmt::Debug for Bus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bus").field("path", &self.path).field("baud", &self.baud).field("timing", &self.timing).finish()
+    }
+}
+
+fn open_port(path: &Path, baud: u32) -> Result<TTYPort, BusError> {
+    serialport::new(path.to_string_lossy(), baud)
+        .timeout(Duration::from_millis(10))
+        .open_native()
+        .map_err(|source| BusError::Open { path: path.to_owned(), source })
+}
+
+impl Bus {
+    /// Open `path` at `baud` with the default [`Timing`]; warns when the adapter's FTDI latency
+    /// timer is above 1 ms.
+    pub fn open(path: impl AsRef<Path>, baud: u32) -> Result<Self, BusError> {
+        Self::open_with(path, baud, Timing::default())
+    }
+
+    /// Open with explicit timing.
+    pub fn open_with(path: impl AsRef<Path>, baud: u32, timing: Timing) -> Result<Self, BusError> {
+        let path = path.as_ref().to_owned();
+        let port = open_port(&path, baud)?;
+        if let Ok(Some(ms)) = latency_timer(&path) {
+            if ms > 1 {
+                tracing::warn!(
+                    "{}: FTDI latency_timer is {ms} ms; every reply waits that long. Set it to 1 ms \
+                     (`thirdarm dxl latency --set 1` or udev ATTR{{latency_timer}}=\"1\")",
+                    path.display()
+                );
+            }
+        }
+        Ok(Bus { port: Some(port), path, baud, timing, tx: [0; BUF_LEN], rx: [0; 256], decoder: Box::new(Decoder::new()) })
+    }
+
+    /// Open the same path again after [`BusError::Disconnected`].
+    pub fn reopen(&mut self) -> Result<(), BusError> {
+        self.port = None;
+        self.port = Some(open_port(&self.path, self.baud)?);
+        self.decoder.reset();
+        Ok(())
+    }
+
+    /// The port's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Bits per second.
+    pub fn baud(&self) -> u32 {
+        self.baud
+    }
+
+    /// The deadline parameters.
+    pub fn timing(&self) -> Timing {
+        self.timing
+    }
+
+    /// Change the deadline parameters (after setting the servos' return delay, say).
+    pub fn set_timing(&mut self, timing: Timing) {
+        self.timing = timing;
+    }
+
+    /// The deadline of a transaction sending `out_bytes` and expecting `replies` replies of
+    /// `reply_bytes` bytes in total: wire time both ways, per reply its return delay and
+    /// turnaround, and the USB allowance.
+    pub fn deadline(&self, out_bytes: usize, replies: usize, reply_bytes: usize) -> Duration {
+        wire_time(out_bytes + reply_bytes, self.baud)
+            + (self.timing.return_delay + self.timing.turnaround) * replies as u32
+            + self.timing.usb_allowance
+    }
+
+    fn disconnected(&mut self, source: io::Error) -> BusError {
+        self.port = None;
+        BusError::Disconnected { path: self.path.clone(), source }
+    }
+
+    fn not_connected(&mut self) -> BusError {
+        self.disconnected(io::Error::new(io::ErrorKind::NotConnected, "port closed after an earlier error"))
+    }
+
+    /// Discard stale input, then send `tx[..n]`.
+    fn send(&mut self, n: usize) -> Result<(), BusError> {
+        self.decoder.reset();
+        let Some(port) = self.port.as_mut() else { return Err(self.not_connected()) };
+        // A failed discard is harmless (stale bytes are rejected by the decoder) except when
+        // the port is gone, which the write reports.
+        let _ = port.clear(ClearBuffer::Input);
+        let r = port.write_all(&self.tx[..n]).and_then(|_| port.flush());
+        r.map_err(|e| self.disconnected(e))
+    }
+
+    /// Read until `on_frame` says done or `deadline` passes; returns whether it said done and
+    /// the last decoding error seen.
+    fn receive(&mut self, deadline: Instant, mut on_frame: impl FnMut(&Frame<'_>) -> bool) -> Result<(bool, Option<crate::Error>), BusError> {
+        let mut last_err = None;
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok((false, last_err));
+            }
+            let Some(port) = self.port.as_mut() else { return Err(self.not_connected()) };
+            if let Err(e) = port.set_timeout(deadline - now) {
+                let e = io::Error::other(e);
+                return Err(self.disconnected(e));
+            }
+            let n = match port.read(&mut self.rx) {
+                Ok(0) => return Err(self.disconnected(io::Error::new(io::ErrorKind::UnexpectedEof, "port closed"))),
+                Ok(n) => n,
+                Err(e) if e.kind() == io::ErrorKind::TimedOut || e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(self.disconnected(e)),
+            };
+            let mut input = &self.rx[..n];
+            while let Some(r) = self.decoder.decode(&mut input) {
+                match r {
+                    Ok(f) if f.is_status() => {
+                        if on_frame(&f) {
+                            return Ok((true, last_err));
+                        }
+                    }
+                    // Our own instruction echoed (a half-duplex adapter without echo
+                    // suppression): not a reply.
+                    Ok(_) => {}
+                    Err(e) => last_err = Some(e),
+                }
+            }
+        }
+    }
+
+    /// One request, one reply from `id` with `params` parameter bytes (`None`: any length).
+    fn transfer(&mut self, id: u8, n: usize, params: Option<usize>, out: &mut [u8]) -> Result<(Ack, usize), BusError> {
+        self.send(n)?;
+        let wait = self.deadline(n, 1, STATUS_OVERHEAD + params.unwrap_or(3));
+        let deadline = Instant::now() + wait;
+        let mut result = None;
+        let (done, err) = self.receive(deadline, |f| {
+            let Ok(s) = f.status() else { return false };
+            if s.id != id {
+                return false;
+            }
+            result = Some(match (s.error.error, params) {
+                (Some(e), _) => Err(ReplyError::Refused(e)),
+                (None, Some(len)) if s.params.len() != len => Err(ReplyError::Length { expected: len, got: s.params.len() }),
+                (None, _) => {
+                    let k = s.params.len().min(out.len());
+                    out[..k].copy_from_slice(&s.params[..k]);
+                    Ok((Ack { alert: s.error.alert }, k))
+                }
+            });
+            true
+        })?;
+        match (done, result, err) {
+            (true, Some(r), _) => r.map_err(|error| BusError::Reply { id, error }),
+            (_, _, Some(e)) => Err(BusError::Reply { id, error: ReplyError::Corrupt(e) }),
+            _ => Err(BusError::Reply { id, error: ReplyError::Timeout(wait) }),
+        }
+    }
+
+    /// Ping `id`: model number and firmware.
+    pub fn ping(&mut self, id: u8) -> Result<PingReply, BusError> {
+        let n = instruction::encode_ping(&mut self.tx, id)?;
+        let mut p = [0u8; 3];
+        let (ack, _) = self.transfer(id, n, Some(3), &mut p)?;
+        Ok(PingReply { id, model: u16::from_le_bytes([p[0], p[1]]), firmware: p[2], alert: ack.alert })
+    }
+
+    /// Broadcast ping: every servo answers in ID order; collection stops at the first silence
+    /// longer than one reply could take (its return delay up to 508 us, turnaround, wire time,
+    /// USB allowance), so a scan takes milliseconds, not a fixed long wait.
+    pub fn scan(&mut self) -> Result<Vec<PingReply>, BusError> {
+        let n = instruction::encode_ping(&mut self.tx, BROADCAST_ID)?;
+        self.send(n)?;
+        let gap = wire_time(n + STATUS_OVERHEAD + 3, self.baud)
+            + Duration::from_micros(508)
+            + self.timing.turnaround
+            + self.timing.usb_allowance;
+        let mut found = Vec::new();
+        loop {
+            let before = found.len();
+            self.receive(Instant::now() + gap, |f| {
+                if let Ok(s) = f.status() {
+                    if let [a, b, fw] = *s.params {
+                        found.push(PingReply { id: s.id, model: u16::from_le_bytes([a, b]), firmware: fw, alert: s.error.alert });
+                        return true;
+                    }
+                }
+                false
+            })?;
+            if found.len() == before {
+                found.sort_by_key(|p| p.id);
+                found.dedup_by_key(|p| p.id);
+                return Ok(found);
+            }
+        }
+    }
+
+    /// Read `out.len()` bytes at `address` of `id` into `out`.
+    pub fn read(&mut self, id: u8, address: u16, out: &mut [u8]) -> Result<Ack, BusError> {
+        let len = u16::try_from(out.len()).map_err(|_| crate::Error::TooLong { length: out.len(), max: u16::MAX as usize })?;
+        let n = instruction::encode_read(&mut self.tx, id, address, len)?;
+        self.transfer(id, n, Some(out.len()), out).map(|(a, _)| a)
+    }
+
+    /// Write `data` at `address` of `id` and wait for its status.
+    pub fn write(&mut self, id: u8, address: u16, data: &[u8]) -> Result<Ack, BusError> {
+        let n = instruction::encode_write(&mut self.tx, id, address, data)?;
+        self.transfer(id, n, Some(0), &mut []).map(|(a, _)| a)
+    }
+
+    /// Write without waiting (Status Return Level below 2, or broadcast).
+    pub fn write_unacknowledged(&mut self, id: u8, address: u16, data: &[u8]) -> Result<(), BusError> {
+        let n = instruction::encode_write(&mut self.tx, id, address, data)?;
+        self.send(n)
+    }
+
+    /// Register a write to run on [`Bus::action`].
+    pub fn reg_write(&mut self, id: u8, address: u16, data: &[u8]) -> Result<Ack, BusError> {
+        let n = Instruction::RegWrite { address, data }.emit(id, &mut self.tx)?;
+        self.transfer(id, n, Some(0), &mut []).map(|(a, _)| a)
+    }
+
+    /// Run registered writes: broadcast (no reply) or one servo.
+    pub fn action(&mut self, id: u8) -> Result<(), BusError> {
+        self.simple(id, Instruction::Action)
+    }
+
+    /// Reboot `id`: clears its hardware error, RAM back to defaults (torque off).
+    pub fn reboot(&mut self, id: u8) -> Result<(), BusError> {
+        self.simple(id, Instruction::Reboot)
+    }
+
+    /// Factory reset `id`.
+    pub fn factory_reset(&mut self, id: u8, mode: ResetMode) -> Result<(), BusError> {
+        self.simple(id, Instruction::FactoryReset(mode))
+    }
+
+    /// Clear the multi-turn count of `id`.
+    pub fn clear_multi_turn(&mut self, id: u8) -> Result<(), BusError> {
+        self.simple(id, Instruction::ClearMultiTurn)
+    }
+
+    fn simple(&mut self, id: u8, ins: Instruction<'_>) -> Result<(), BusError> {
+        let n = ins.emit(id, &mut self.tx)?;
+        if id == BROADCAST_ID {
+            return self.send(n);
+        }
+        self.transfer(id, n, Some(0), &mut []).map(|_| ())
+    }
+
+    /// Sync write `data_len` bytes at `address` to each `(id, data)`; no reply.
+    pub fn sync_write(&mut self, address: u16, data_len: u16, blocks: &[(u8, &[u8])]) -> Result<(), BusError> {
+        let n = instruction::encode_sync_write(&mut self.tx, address, data_len, blocks)?;
+        self.send(n)
+    }
+
+    /// Sync write one 4-byte value per servo (goal positions); no reply, no allocation.
+    pub fn sync_write_u32(&mut self, address: u16, values: &[(u8, u32)]) -> Result<(), BusError> {
+        let n = instruction::encode_sync_write_u32(&mut self.tx, address, values)?;
+        self.send(n)
+    }
+
+    /// Sync read `length` bytes at `address` of `ids`, without allocating: servo `i`'s bytes go
+    /// to `data[i*length..(i+1)*length]` and its outcome to `results[i]`. A silent servo costs
+    /// the deadline but the others' replies are kept. Fails only when the port does.
+    pub fn sync_read_into(&mut self, address: u16, length: u16, ids: &[u8], data: &mut [u8], results: &mut [Result<Ack, ReplyError>]) -> Result<(), BusError> {
+        let n = instruction::encode_sync_read(&mut self.tx, address, length, ids)?;
+        let per = usize::from(length);
+        self.collect(n, ids.iter().map(|&id| (id, per)), data, results)
+    }
+
+    /// Sync read, returning a result per servo (in `ids` order).
+    pub fn sync_read(&mut self, address: u16, length: u16, ids: &[u8]) -> Result<Vec<Result<ReadReply, ReplyError>>, BusError> {
+        let per = usize::from(length);
+        let mut data = vec![0u8; per * ids.len()];
+        let mut results = vec![Err(ReplyError::Timeout(Duration::ZERO)); ids.len()];
+        self.sync_read_into(address, length, ids, &mut data, &mut results)?;
+        Ok(owned(ids.iter().copied(), &data, ids.iter().map(|_| per), results))
+    }
+
+    /// Bulk read each entry's range, without allocating: entry `i`'s bytes go to `data` at the
+    /// sum of the earlier entries' lengths, its outcome to `results[i]`.
+    pub fn bulk_read_into(&mut self, entries: &[BulkReadEntry], data: &mut [u8], results: &mut [Result<Ack, ReplyError>]) -> Result<(), BusError> {
+        let n = instruction::encode_bulk_read(&mut self.tx, entries)?;
+        self.collect(n, entries.iter().map(|e| (e.id, usize::from(e.length))), data, results)
+    }
+
+    /// Bulk read, returning a result per entry.
+    pub fn bulk_read(&mut self, entries: &[BulkReadEntry]) -> Result<Vec<Result<ReadReply, ReplyError>>, BusError> {
+        let total = entries.iter().map(|e| usize::from(e.length)).sum();
+        let mut data = vec![0u8; total];
+        let mut results = vec![Err(ReplyError::Timeout(Duration::ZERO)); entries.len()];
+        self.bulk_read_into(entries, &mut data, &mut results)?;
+        Ok(owned(entries.iter().map(|e| e.id), &data, entries.iter().map(|e| usize::from(e.length)), results))
+    }
+
+    /// Send `tx[..n]` and gather one reply per `(id, length)` into `data` / `results`.
+    fn collect(&mut self, n: usize, expect: impl Iterator<Item = (u8, usize)> + Clone, data: &mut [u8], results: &mut [Result<Ack, ReplyError>]) -> Result<(), BusError> {
+        let count = expect.clone().count();
+        let total: usize = expect.clone().map(|(_, l)| l).sum();
+        if results.len() < count || data.len() < total {
+            return Err(crate::Error::BufferTooSmall { needed: total.max(count) }.into());
+        }
+        self.send(n)?;
+        let wait = self.deadline(n, count, count * STATUS_OVERHEAD + total);
+        let deadline = Instant::now() + wait;
+        for r in results.iter_mut().take(count) {
+            *r = Err(ReplyError::Timeout(wait));
+        }
+        let mut pending = count;
+        let (_, err) = self.receive(deadline, |f| {
+            let Ok(s) = f.status() else { return false };
+            let mut offset = 0;
+            for (i, (id, len)) in expect.clone().enumerate() {
+                if id == s.id && matches!(results[i], Err(ReplyError::Timeout(_))) {
+                    results[i] = match s.error.error {
+                        Some(e) => Err(ReplyError::Refused(e)),
+                        None if s.params.len() != len => Err(ReplyError::Length { expected: len, got: s.params.len() }),
+                        None => {
+                            data[offset..offset + len].copy_from_slice(s.params);
+                            Ok(Ack { alert: s.error.alert })
+                        }
+                    };
+                    pending -= 1;
+                    break;
+                }
+                offset += len;
+            }
+            pending == 0
+        })?;
+        if let Some(e) = err {
+            // A damaged reply belongs to one of the servos still missing; the first of them is
+            // the one whose turn it was.
+            if let Some(r) = results.iter_mut().take(count).find(|r| matches!(r, Err(ReplyError::Timeout(_)))) {
+                *r = Err(ReplyError::Corrupt(e));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn owned(ids: impl Iterator<Item = u8>, data: &[u8], lens: impl Iterator<Item = usize>, results: Vec<Result<Ack, ReplyError>>) -> Vec<Result<ReadReply, ReplyError>> {
+    let mut offset = 0;
+    ids.zip(lens)
+        .zip(results)
+        .map(|((id, len), r)| {
+            let d = &data[offset..offset + len];
+            offset += len;
+            r.map(|a| ReadReply { id, alert: a.alert, data: d.to_vec() })
+        })
+        .collect()
+}
+
+/// The sysfs file of an FTDI adapter's latency timer for the port at `path` (symlinks
+/// resolved), if the port is a USB serial device.
+fn latency_file(path: &Path) -> Option<PathBuf> {
+    let dev = std::fs::canonicalize(path).ok()?;
+    let name = dev.file_name()?;
+    let f = Path::new("/sys/bus/usb-serial/devices").join(name).join("latency_timer");
+    f.exists().then_some(f)
+}
+
+/// The FTDI latency timer (ms) of the port at `path`; `None` when the port is no FTDI
+/// USB-serial adapter (a pty, a CDC-ACM device).
+pub fn latency_timer(path: impl AsRef<Path>) -> io::Result<Option<u32>> {
+    let Some(f) = latency_file(path.as_ref()) else { return Ok(None) };
+    let s = std::fs::read_to_string(f)?;
+    s.trim().parse().map(Some).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
+}
+
+/// Set the FTDI latency timer (1..=255 ms; needs write permission on sysfs, usually root or a
+/// udev rule). Fails with `NotFound` when the port is no FTDI adapter.
+pub fn set_latency_timer(path: impl AsRef<Path>, ms: u32) -> io::Result<()> {
+    if !(1..=255).contains(&ms) {
+        return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("latency timer {ms} ms outside 1..=255")));
+    }
+    let f = latency_file(path.as_ref())
+        .ok_or_else(|| io::Error::new(io::ErrorKind::NotFound, format!("{} is not an FTDI USB-serial port", path.as_ref().display())))?;
+    std::fs::write(f, format!("{ms}\n"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_times_of_the_reference_table() {
+        assert_eq!(wire_time(34, 1_000_000), Duration::from_micros(340));
+        assert_eq!(wire_time(18, 2_000_000), Duration::from_micros(90));
+        assert_eq!(wire_time(60, 4_000_000), Duration::from_micros(150));
+        assert_eq!(wire_time(34, 4_500_000), Duration::from_nanos(75_556));
+    }
+}

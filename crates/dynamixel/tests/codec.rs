@@ -1,0 +1,248 @@
+//! The codec against the golden vectors, round-trip properties and garbage.
+
+use dynamixel::fast_read::{self, FastBlock};
+use dynamixel::instruction::{self, BulkReadEntry};
+use dynamixel::{Decoder, Error, ErrorField, Instruction, InstructionPacket, Status};
+use proptest::prelude::*;
+
+struct Vector {
+    name: String,
+    kind: String,
+    bytes: Vec<u8>,
+}
+
+fn vectors() -> Vec<Vector> {
+    let text = include_str!("data/protocol2.json");
+    let v: serde_json::Value = serde_json::from_str(text).unwrap();
+    v["vectors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| Vector {
+            name: e["name"].as_str().unwrap().to_owned(),
+            kind: e["kind"].as_str().unwrap().to_owned(),
+            bytes: e["bytes"].as_str().unwrap().split_whitespace().map(|h| u8::from_str_radix(h, 16).unwrap()).collect(),
+        })
+        .collect()
+}
+
+/// Data lengths of the blocks a fast read instruction asks for.
+fn fast_lengths(ins: &Instruction<'_>) -> Vec<usize> {
+    match ins {
+        Instruction::FastSyncRead { length, ids, .. } => vec![usize::from(*length); ids.len()],
+        Instruction::FastBulkRead(b) => b.iter().map(|e| usize::from(e.length)).collect(),
+        _ => panic!("not a fast read"),
+    }
+}
+
+#[test]
+fn every_vector_decodes_and_re_encodes_byte_for_byte() {
+    let mut last_fast_request: Option<Vec<usize>> = None;
+    let vs = vectors();
+    assert_eq!(vs.len(), 48);
+    for v in &vs {
+        let mut d: Decoder = Decoder::new();
+        let mut input: &[u8] = &v.bytes;
+        let frame = d.decode(&mut input).unwrap_or_else(|| panic!("{}: incomplete", v.name)).unwrap();
+        assert!(input.is_empty(), "{}", v.name);
+        assert_eq!(frame.bytes(), &v.bytes[..], "{}", v.name);
+        let mut out = [0u8; 128];
+        let n = match v.kind.as_str() {
+            "instruction" => {
+                let p = frame.instruction_packet().unwrap_or_else(|e| panic!("{}: {e}", v.name));
+                if matches!(p.instruction, Instruction::FastSyncRead { .. } | Instruction::FastBulkRead(_)) {
+                    last_fast_request = Some(fast_lengths(&p.instruction));
+                }
+                p.emit(&mut out).unwrap()
+            }
+            "status" if frame.is_fast_read_reply() => {
+                let lengths = last_fast_request.take().expect("fast reply follows its request");
+                let blocks: Vec<FastBlock<'_>> =
+                    fast_read::blocks(frame.bytes(), lengths.into_iter()).collect::<Result<_, _>>().unwrap();
+                assert_eq!(blocks.len(), 3, "{}", v.name);
+                fast_read::encode_reply(&mut out, &blocks).unwrap()
+            }
+            "status" => frame.status().unwrap().emit(&mut out).unwrap(),
+            k => panic!("kind {k}"),
+        };
+        assert_eq!(&out[..n], &v.bytes[..], "{}", v.name);
+    }
+}
+
+#[test]
+fn typed_encoders_match_the_sdk_vectors() {
+    let vs = vectors();
+    let find = |name: &str| vs.iter().find(|v| v.name == name && v.bytes.len() > 0).unwrap().bytes.clone();
+    let mut b = [0u8; 64];
+    let n = instruction::encode_sync_write_u32(&mut b, 116, &[(1, 2048), (2, 1024), (3, 3072), (4, 0)]).unwrap();
+    assert_eq!(&b[..n], &find("sync write goal position ids 1-4")[..]);
+    let n = instruction::encode_sync_read(&mut b, 132, 4, &[1, 2, 3, 4]).unwrap();
+    assert_eq!(&b[..n], &find("sync read present position ids 1-4")[..]);
+    let e = [BulkReadEntry { id: 1, address: 132, length: 4 }, BulkReadEntry { id: 2, address: 70, length: 1 }];
+    let n = instruction::encode_bulk_read(&mut b, &e).unwrap();
+    assert_eq!(&b[..n], &find("bulk read pos id1, hw error id2")[..]);
+    let n = instruction::encode_bulk_write(&mut b, &[(1, 65, &[1]), (2, 116, &2048u32.to_le_bytes())]).unwrap();
+    assert_eq!(&b[..n], &find("bulk write led id1, goal id2")[..]);
+    let n = instruction::encode_write(&mut b, 1, 116, &[0xFF, 0xFF, 0xFF, 0xFD]).unwrap();
+    assert_eq!(&b[..n], &find("write id 1, 116 <- FF FF FF FD (stuffed; pattern straddles)")[..]);
+    let n = instruction::encode_ping(&mut b, 0xFE).unwrap();
+    assert_eq!(&b[..n], &find("broadcast ping")[..]);
+}
+
+#[test]
+fn status_error_bits_are_typed() {
+    let vs = vectors();
+    let alert = vs.iter().find(|v| v.name == "status id 1, alert bit only").unwrap();
+    let mut d: Decoder = Decoder::new();
+    let mut i: &[u8] = &alert.bytes;
+    let s = d.decode(&mut i).unwrap().unwrap().status().unwrap().error;
+    assert_eq!(s, ErrorField { alert: true, error: None });
+    let acc = vs.iter().find(|v| v.name == "status id 1, access error").unwrap();
+    let mut i: &[u8] = &acc.bytes;
+    let s = d.decode(&mut i).unwrap().unwrap().status().unwrap().error;
+    assert_eq!(s.error, Some(dynamixel::ErrorNumber::Access));
+}
+
+#[test]
+fn a_damaged_fast_block_keeps_the_ones_before_it() {
+    let vs = vectors();
+    let mut bytes = vs.iter().find(|v| v.name.starts_with("fast sync read reply")).unwrap().bytes.clone();
+    bytes[18] ^= 1; // second block's data
+    let r: Vec<_> = fast_read::blocks(&bytes, [4usize; 3].into_iter()).collect();
+    assert_eq!(r.len(), 2);
+    assert_eq!(r[0].as_ref().unwrap().id, 3);
+    assert!(matches!(r[1], Err(Error::BadCrc { .. })));
+}
+
+fn decode_all(bytes: &[u8]) -> (Vec<Vec<u8>>, usize) {
+    let mut d: Decoder<300> = Decoder::new();
+    let mut input = bytes;
+    let (mut frames, mut errors) = (Vec::new(), 0);
+    while let Some(r) = d.decode(&mut input) {
+        match r {
+            Ok(f) => {
+                assert!(dynamixel::Packet::new_checked(f.bytes()).unwrap().check_crc().is_ok());
+                frames.push(f.body().to_vec())
+            }
+            Err(_) => errors += 1,
+        }
+    }
+    (frames, errors)
+}
+
+fn rich_byte() -> impl Strategy<Value = u8> {
+    prop_oneof![3 => Just(0xFFu8), 2 => Just(0xFD), 1 => Just(0x00), 2 => any::<u8>()]
+}
+
+fn encode_write(id: u8, address: u16, data: &[u8]) -> Vec<u8> {
+    let mut b = vec![0u8; 2 * data.len() + 16];
+    let n = instruction::encode_write(&mut b, id, address, data).unwrap();
+    b.truncate(n);
+    b
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 100_000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Write and status packets with FF/FD-rich payloads survive encode -> decode unchanged.
+    #[test]
+    fn round_trip(id in 0u8..=252, address in any::<u16>(), data in proptest::collection::vec(rich_byte(), 1..24), err in any::<u8>()) {
+        let w = encode_write(id, address, &data);
+        let mut d: Decoder<128> = Decoder::new();
+        let mut input: &[u8] = &w;
+        let f = d.decode(&mut input).unwrap().unwrap();
+        let p = f.instruction_packet().unwrap();
+        prop_assert_eq!(p, InstructionPacket { id, instruction: Instruction::Write { address, data: &data } });
+
+        let s = Status { id, error: ErrorField::from_byte(err), params: &data };
+        let mut b = [0u8; 128];
+        let n = s.emit(&mut b).unwrap();
+        let mut input: &[u8] = &b[..n];
+        let f = d.decode(&mut input).unwrap().unwrap();
+        prop_assert_eq!(f.status().unwrap(), s);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 2_000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Garbage between valid packets: every packet comes out, in order, and nothing else.
+    #[test]
+    fn garbage_between_packets(
+        parts in proptest::collection::vec((proptest::collection::vec(rich_byte(), 0..40), proptest::collection::vec(rich_byte(), 1..12)), 1..6),
+    ) {
+        let mut stream = Vec::new();
+        let mut want = Vec::new();
+        for (i, (garbage, data)) in parts.iter().enumerate() {
+            stream.extend_from_slice(garbage);
+            let w = encode_write(i as u8, 116, data);
+            stream.extend_from_slice(&w);
+            let mut body = vec![0x74, 0x00];
+            body.extend_from_slice(data);
+            want.push(body);
+        }
+        // Trailing bytes flush any false header a garbage run may have started.
+        stream.extend_from_slice(&[0u8; 300]);
+        let (frames, _) = decode_all(&stream);
+        // A garbage run can itself hold a valid packet only with a 1 in 65536 CRC chance per
+        // candidate header; with these sizes the expected count is far below one.
+        prop_assert_eq!(frames, want);
+    }
+}
+
+#[test]
+fn exhaustive_short_payloads_over_00_fd_ff() {
+    const SYMBOLS: [u8; 3] = [0x00, 0xFD, 0xFF];
+    let mut count = 0;
+    for len in 1..=6u32 {
+        for mut k in 0..3usize.pow(len) {
+            let data: Vec<u8> = (0..len)
+                .map(|_| {
+                    let s = SYMBOLS[k % 3];
+                    k /= 3;
+                    s
+                })
+                .collect();
+            let w = encode_write(1, 116, &data);
+            let mut d: Decoder<64> = Decoder::new();
+            let mut input: &[u8] = &w;
+            let f = d.decode(&mut input).unwrap().unwrap();
+            assert_eq!(
+                f.instruction_packet().unwrap().instruction,
+                Instruction::Write { address: 116, data: &data },
+                "{data:02X?}"
+            );
+            let s = Status { id: 1, error: ErrorField::OK, params: &data };
+            let mut b = [0u8; 64];
+            let n = s.emit(&mut b).unwrap();
+            let mut input: &[u8] = &b[..n];
+            assert_eq!(d.decode(&mut input).unwrap().unwrap().status().unwrap(), s);
+            count += 1;
+        }
+    }
+    assert_eq!(count, 3 + 9 + 27 + 81 + 243 + 729);
+}
+
+#[test]
+fn a_million_random_bytes_never_panic_nor_yield_a_bad_crc() {
+    // xorshift64*: deterministic, no dependency.
+    let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut bytes = vec![0u8; 1_000_000];
+    for b in bytes.iter_mut() {
+        s ^= s >> 12;
+        s ^= s << 25;
+        s ^= s >> 27;
+        let r = (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 56) as u8;
+        // Bias towards header bytes so that many candidate packets are tried.
+        *b = match r % 4 {
+            0 => 0xFF,
+            1 => 0xFD,
+            2 => 0x00,
+            _ => r,
+        };
+    }
+    let (frames, errors) = decode_all(&bytes);
+    // Every yielded frame was CRC-checked in decode_all; random data must mostly be rejected.
+    assert!(errors > 1000, "{errors} errors");
+    assert!(frames.len() < errors / 100, "{} frames", frames.len());
+}

@@ -1,0 +1,57 @@
+//! The estimators behind one interface: what a fit of one segment returns, and which method made it.
+
+use serde::Serialize;
+
+use crate::error::IdentError;
+use crate::{logdec, nls};
+
+/// A mode estimate from one record, with standard errors when the method gives them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ModeFit {
+    /// Natural frequency (rad/s).
+    pub wn: f64,
+    /// Damping ratio.
+    pub zeta: f64,
+    /// Standard error of `wn` (rad/s).
+    pub wn_std: Option<f64>,
+    /// Standard error of `zeta`.
+    pub zeta_std: Option<f64>,
+}
+
+/// How a segment is fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Nonlinear least squares of a damped sinusoid + offset + drift ([`nls::fit`]): the default.
+    #[default]
+    Nls,
+    /// The paper's two-peak logarithmic decrement ([`logdec::paper`]); biased low on zeta.
+    Logdec,
+    /// The refined log decrement over every cycle ([`logdec::refined`]).
+    Refined,
+}
+
+impl Method {
+    /// The accepted names, for help and error texts.
+    pub const NAMES: &'static str = "nls, logdec, refined";
+
+    /// Parse a method name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "nls" => Some(Method::Nls),
+            "logdec" => Some(Method::Logdec),
+            "refined" => Some(Method::Refined),
+            _ => None,
+        }
+    }
+
+    /// Fit `(t, y)` with this method; `level` is the equilibrium (the commanded angle, rad), used
+    /// only by the paper's method, which reads its peaks from it.
+    pub fn fit(self, t: &[f64], y: &[f64], level: f64) -> Result<ModeFit, IdentError> {
+        match self {
+            Method::Nls => nls::fit(t, y).map(|f| f.mode),
+            Method::Logdec => logdec::paper(t, y, level),
+            Method::Refined => logdec::refined(t, y),
+        }
+    }
+}

@@ -1,0 +1,245 @@
+//! Synthetic signals and logs with a known answer, for tests, benchmarks and demonstrations: a
+//! damped oscillation with offset, drift and seeded white noise, and MCAP files in the daemon's
+//! format (the [`crate::logformat`] contract) carrying it.
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+
+use rand_core::{Rng, SeedableRng};
+use rand_xorshift::XorShiftRng;
+
+use crate::logformat::{
+    command_topic, link_topic, state_topic, CommandMsg, LinkMsg, LogMessage, StateMsg,
+    MESSAGE_ENCODING, SCHEMA_ENCODING,
+};
+
+/// A free decay `amplitude * exp(-zeta wn t) cos(wd t)` plus `offset + drift t`, the signal every
+/// estimator here is tested against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ringing {
+    /// Natural frequency (rad/s).
+    pub wn: f64,
+    /// Damping ratio.
+    pub zeta: f64,
+    /// Initial amplitude (rad).
+    pub amplitude: f64,
+    /// Constant offset (rad).
+    pub offset: f64,
+    /// Linear drift (rad/s).
+    pub drift: f64,
+}
+
+impl Ringing {
+    /// The noise-free value at `t` (s).
+    pub fn at(&self, t: f64) -> f64 {
+        let wd = self.wn * (1.0 - self.zeta * self.zeta).sqrt();
+        self.amplitude * (-self.zeta * self.wn * t).exp() * (wd * t).cos()
+            + self.offset
+            + self.drift * t
+    }
+
+    /// Mean power of the oscillating part over `[0, duration]` (rad^2), the signal power of an SNR.
+    pub fn power(&self, duration: f64, rate: f64) -> f64 {
+        let clean = Ringing {
+            offset: 0.0,
+            drift: 0.0,
+            ..*self
+        };
+        let n = (duration * rate).round() as usize;
+        (0..n)
+            .map(|k| clean.at(k as f64 / rate).powi(2))
+            .sum::<f64>()
+            / n as f64
+    }
+
+    /// `duration` s sampled at `rate` Hz from t = 0, with white Gaussian noise at `snr_db` relative
+    /// to [`Ringing::power`], drawn from a generator seeded with `seed`. Returns `(t, y)`.
+    pub fn sample(&self, duration: f64, rate: f64, snr_db: f64, seed: u64) -> (Vec<f64>, Vec<f64>) {
+        let n = (duration * rate).round() as usize;
+        let sigma = (self.power(duration, rate) / 10f64.powf(snr_db / 10.0)).sqrt();
+        let mut noise = Gaussian::new(seed);
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / rate).collect();
+        let y = t
+            .iter()
+            .map(|&t| self.at(t) + sigma * noise.next())
+            .collect();
+        (t, y)
+    }
+}
+
+/// A run of commanded steps through the 2nd-order plant `(wn, zeta)`: `steps` are `(time s,
+/// target rad)` from rest at 0; the link is the exact superposed step responses plus white noise
+/// of `noise` rad std. Returns `(t, command, link)` sampled at `rate` Hz for `duration` s.
+pub fn step_train(
+    wn: f64,
+    zeta: f64,
+    steps: &[(f64, f64)],
+    duration: f64,
+    rate: f64,
+    noise: f64,
+    seed: u64,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let n = (duration * rate).round() as usize;
+    let wd = wn * (1.0 - zeta * zeta).sqrt();
+    let s = zeta * wn;
+    let mut g = Gaussian::new(seed);
+    let t: Vec<f64> = (0..n).map(|k| k as f64 / rate).collect();
+    let mut command = vec![0.0; n];
+    let mut link = vec![0.0; n];
+    for (k, &tk) in t.iter().enumerate() {
+        let mut prev = 0.0;
+        for &(ts, target) in steps {
+            if tk >= ts {
+                let tau = tk - ts;
+                let step = 1.0 - (-s * tau).exp() * ((wd * tau).cos() + s / wd * (wd * tau).sin());
+                link[k] += (target - prev) * step;
+                command[k] = target;
+            }
+            prev = target;
+        }
+        link[k] += noise * g.next();
+    }
+    (t, command, link)
+}
+
+/// Standard normal deviates (Box-Muller) from a seeded xorshift generator: reproducible noise.
+#[derive(Debug)]
+pub struct Gaussian {
+    rng: XorShiftRng,
+    spare: Option<f64>,
+}
+
+impl Gaussian {
+    /// A generator seeded with `seed`.
+    pub fn new(seed: u64) -> Self {
+        Gaussian {
+            rng: XorShiftRng::seed_from_u64(seed),
+            spare: None,
+        }
+    }
+
+    fn uniform(&mut self) -> f64 {
+        // 53 random bits in (0, 1]: never 0, so the logarithm is finite.
+        ((self.rng.next_u64() >> 11) as f64 + 1.0) * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// The next deviate.
+    #[allow(clippy::should_implement_trait)]
+    pub fn next(&mut self) -> f64 {
+        if let Some(s) = self.spare.take() {
+            return s;
+        }
+        let r = (-2.0 * self.uniform().ln()).sqrt();
+        let a = std::f64::consts::TAU * self.uniform();
+        self.spare = Some(r * a.sin());
+        r * a.cos()
+    }
+}
+
+/// One joint of a synthetic log: the commanded angle per sample and the measured link angle (or
+/// the servo position only, to exercise the fallback).
+#[derive(Debug, Clone, Copy)]
+pub struct SynthJoint<'a> {
+    /// Joint name.
+    pub name: &'a str,
+    /// Sample times (s from the start of the file).
+    pub t: &'a [f64],
+    /// Commanded (and shaped) angle at each time (rad).
+    pub command: &'a [f64],
+    /// Link angle at each time (rad), written to `/joint/{name}/link` when given.
+    pub link: Option<&'a [f64]>,
+    /// Servo position at each time (rad), written to `/joint/{name}/state` when given.
+    pub position: Option<&'a [f64]>,
+}
+
+/// Base `log_time` of synthetic files: 2026-01-01T00:00:00Z in ns.
+const EPOCH_NS: u64 = 1_767_225_600_000_000_000;
+
+/// Write `joints` as a finished MCAP file in the daemon's format (zstd chunks of 64 KiB).
+pub fn write_log(joints: &[SynthJoint<'_>]) -> Result<Vec<u8>, mcap::McapError> {
+    let mut w = mcap::WriteOptions::new()
+        .chunk_size(Some(64 * 1024))
+        .compression(Some(mcap::Compression::Zstd))
+        .create(Cursor::new(Vec::new()))?;
+    let none = BTreeMap::new();
+    let channel = |w: &mut mcap::Writer<Cursor<Vec<u8>>>,
+                   topic: String,
+                   name: &str,
+                   schema: &str|
+     -> Result<u16, mcap::McapError> {
+        let sid = w.add_schema(name, SCHEMA_ENCODING, schema.as_bytes())?;
+        w.add_channel(sid, &topic, MESSAGE_ENCODING, &none)
+    };
+    for j in joints {
+        let cmd = channel(
+            &mut w,
+            command_topic(j.name),
+            CommandMsg::SCHEMA_NAME,
+            CommandMsg::SCHEMA,
+        )?;
+        let link = match j.link {
+            Some(_) => Some(channel(
+                &mut w,
+                link_topic(j.name),
+                LinkMsg::SCHEMA_NAME,
+                LinkMsg::SCHEMA,
+            )?),
+            None => None,
+        };
+        let state = match j.position {
+            Some(_) => Some(channel(
+                &mut w,
+                state_topic(j.name),
+                StateMsg::SCHEMA_NAME,
+                StateMsg::SCHEMA,
+            )?),
+            None => None,
+        };
+        for (k, &t) in j.t.iter().enumerate() {
+            let log_time = EPOCH_NS + (t * 1e9).round() as u64;
+            let mut put = |id: u16, data: Vec<u8>| {
+                w.write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id: id,
+                        sequence: k as u32,
+                        log_time,
+                        publish_time: log_time,
+                    },
+                    &data,
+                )
+            };
+            let u = j.command[k];
+            let goal = (u * 4096.0 / std::f64::consts::TAU).round() as i32 + 2048;
+            put(
+                cmd,
+                to_json(&CommandMsg {
+                    reference: u,
+                    shaped: u,
+                    goal,
+                }),
+            )?;
+            if let (Some(id), Some(y)) = (link, j.link) {
+                put(id, to_json(&LinkMsg { angle: y[k] }))?;
+            }
+            if let (Some(id), Some(p)) = (state, j.position) {
+                put(
+                    id,
+                    to_json(&StateMsg {
+                        position: p[k],
+                        velocity: 0.0,
+                        current: 0.0,
+                        voltage: 12.0,
+                        temperature: 30.0,
+                        hardware_error: 0,
+                    }),
+                )?;
+            }
+        }
+    }
+    w.finish()?;
+    Ok(w.into_inner().into_inner())
+}
+
+fn to_json<T: LogMessage>(msg: &T) -> Vec<u8> {
+    serde_json::to_vec(msg).expect("log messages always serialise")
+}
