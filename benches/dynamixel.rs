@@ -1,2 +1,115 @@
-//! Benchmarks of `dynamixel`.
-fn main() {}
+//! Benchmarks of `dynamixel`, side by side with the `dynamixel2` crate where it can do the same:
+//! encoding the daemon's per-tick sync write, decoding a status packet from a byte stream, CRC
+//! throughput, and a sync write onto a pseudo-terminal (where dynamixel2 has no I/O-free encoder).
+
+use std::hint::black_box;
+use std::io::Read;
+use std::os::fd::AsFd;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use dynamixel::instruction::{encode_sync_write, encode_sync_write_u32};
+use dynamixel::{crc, Decoder};
+
+const GOALS: [(u8, u32); 4] = [(1, 2048), (2, 1024), (3, 3072), (4, 0)];
+
+fn encode(c: &mut Criterion) {
+    let mut g = c.benchmark_group("encode_sync_write_4");
+    let mut buf = [0u8; 64];
+    g.bench_function("ours_u32", |b| {
+        b.iter(|| encode_sync_write_u32(&mut buf, 116, black_box(&GOALS)).unwrap())
+    });
+    let data: Vec<[u8; 4]> = GOALS.iter().map(|&(_, v)| v.to_le_bytes()).collect();
+    let blocks: Vec<(u8, &[u8])> = GOALS
+        .iter()
+        .zip(&data)
+        .map(|(&(id, _), d)| (id, &d[..]))
+        .collect();
+    g.bench_function("ours_slices", |b| {
+        b.iter(|| encode_sync_write(&mut buf, 116, 4, black_box(&blocks)).unwrap())
+    });
+    g.finish();
+}
+
+fn decode(c: &mut Criterion) {
+    // Read reply of present position (15 bytes), as it arrives in a stream.
+    let status = [
+        0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x08, 0x00, 0x55, 0x00, 0xA6, 0x00, 0x00, 0x00, 0x8C, 0xC0,
+    ];
+    let mut g = c.benchmark_group("decode_status");
+    let mut d: Decoder<1024> = Decoder::new();
+    g.bench_function("ours", |b| {
+        b.iter(|| {
+            let mut input: &[u8] = black_box(&status);
+            let f = d.decode(&mut input).unwrap().unwrap();
+            f.status().unwrap().params[0]
+        })
+    });
+    g.finish();
+}
+
+fn crc_throughput(c: &mut Criterion) {
+    let data: Vec<u8> = (0..65536u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8)
+        .collect();
+    assert_eq!(
+        crc::checksum(&data),
+        dynamixel2::checksum::calculate_checksum(0, &data)
+    );
+    let mut g = c.benchmark_group("crc_64KiB");
+    g.throughput(Throughput::Bytes(data.len() as u64));
+    g.bench_function("ours", |b| b.iter(|| crc::checksum(black_box(&data))));
+    g.bench_function("dynamixel2", |b| {
+        b.iter(|| dynamixel2::checksum::calculate_checksum(0, black_box(&data)))
+    });
+    g.finish();
+    let small = &data[..15];
+    let mut g = c.benchmark_group("crc_15B");
+    g.bench_function("ours", |b| b.iter(|| crc::checksum(black_box(small))));
+    g.bench_function("dynamixel2", |b| {
+        b.iter(|| dynamixel2::checksum::calculate_checksum(0, black_box(small)))
+    });
+    g.finish();
+}
+
+/// A pty whose master side is drained by a thread; returns the slave's path.
+fn drained_pty() -> std::path::PathBuf {
+    let p = nix::pty::openpty(None, None).unwrap();
+    let mut t = nix::sys::termios::tcgetattr(p.slave.as_fd()).unwrap();
+    nix::sys::termios::cfmakeraw(&mut t);
+    nix::sys::termios::tcsetattr(p.slave.as_fd(), nix::sys::termios::SetArg::TCSANOW, &t).unwrap();
+    let name = nix::unistd::ttyname(p.slave.as_fd()).unwrap();
+    let mut master = std::fs::File::from(p.master);
+    let slave = p.slave;
+    std::thread::spawn(move || {
+        let _keep = slave;
+        let mut buf = [0u8; 4096];
+        while master.read(&mut buf).is_ok_and(|n| n > 0) {}
+    });
+    name
+}
+
+fn sync_write_onto_a_pty(c: &mut Criterion) {
+    let mut g = c.benchmark_group("pty_sync_write_4");
+    let mut ours = dynamixel::transport::Bus::open(drained_pty(), 1_000_000).unwrap();
+    g.bench_function("ours", |b| {
+        b.iter(|| ours.sync_write_u32(116, black_box(&GOALS)).unwrap())
+    });
+    let mut theirs = dynamixel2::Bus::open(drained_pty(), 1_000_000).unwrap();
+    let data: Vec<dynamixel2::instructions::SyncWriteData<u32>> = GOALS
+        .iter()
+        .map(|&(motor_id, data)| dynamixel2::instructions::SyncWriteData { motor_id, data })
+        .collect();
+    g.bench_function("dynamixel2", |b| {
+        b.iter(|| theirs.sync_write_u32(116, black_box(&data)).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    encode,
+    decode,
+    crc_throughput,
+    sync_write_onto_a_pty
+);
+criterion_main!(benches);

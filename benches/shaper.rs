@@ -26,18 +26,24 @@ fn streaming(imp: Impulses) -> StreamingShaper<Vec<f64>> {
     s
 }
 
-/// A reference that keeps moving (a 0.5 Hz triangle), so that no step takes the settled shortcut.
-struct Triangle(u64);
+/// A reference that keeps moving (a 0.5 Hz triangle, from a table so that making it costs next to
+/// nothing), so that no step takes the settled shortcut.
+struct Triangle {
+    table: Vec<f64>,
+    i: usize,
+}
 
 impl Triangle {
+    fn new() -> Self {
+        let table = (0..2048)
+            .map(|n| 1.0 - (n as f64 - 1024.0).abs() / 1024.0)
+            .collect();
+        Triangle { table, i: 0 }
+    }
+
     fn next(&mut self) -> f64 {
-        self.0 += 1;
-        let phase = (self.0 % 2000) as f64 / 1000.0;
-        if phase < 1.0 {
-            phase
-        } else {
-            2.0 - phase
-        }
+        self.i = (self.i + 1) & 2047;
+        self.table[self.i]
     }
 }
 
@@ -97,7 +103,7 @@ fn benches(c: &mut Criterion) {
     let imp = zvd();
 
     let mut one = streaming(imp);
-    let mut input = Triangle(0);
+    let mut input = Triangle::new();
     c.bench_function("shaper/zvd_step_1khz", |b| {
         b.iter(|| one.step(black_box(input.next())))
     });
@@ -105,7 +111,7 @@ fn benches(c: &mut Criterion) {
     let mut bank = ShaperBank::new(
         [9.62, 12.0, 20.0, 30.0].map(|wn| streaming(ShaperType::Zvd.design(wn, 0.1).unwrap())),
     );
-    let mut input = Triangle(0);
+    let mut input = Triangle::new();
     c.bench_function("shaper/zvd_bank4_step_1khz", |b| {
         b.iter(|| {
             let x = input.next();
@@ -114,7 +120,7 @@ fn benches(c: &mut Criterion) {
     });
 
     let mut fir = DenseFir::new(&imp);
-    let mut input = Triangle(0);
+    let mut input = Triangle::new();
     // Same output as the streaming shaper (checked here, outside the timing).
     let mut check = streaming(imp);
     for _ in 0..3000 {
@@ -127,8 +133,8 @@ fn benches(c: &mut Criterion) {
     // Live changes: a redesign every 1500 samples (a hand-over and a drain each time), so that
     // the overlapping-designs path is what is timed; reported per sample.
     let designs = [ShaperType::Zvd.design(8.5, 0.1).unwrap(), imp];
-    let mut live = streaming(imp);
-    let mut input = Triangle(0);
+    let mut live = streaming(designs[0]);
+    let mut input = Triangle::new();
     let mut g = c.benchmark_group("shaper/zvd_live_redesign");
     g.throughput(criterion::Throughput::Elements(1500));
     let mut k = 0;

@@ -10,6 +10,10 @@ use shaper::{Impulses, ShaperType};
 use crate::config::{design, Config, JointIndex, NoteIndex};
 
 /// One validated command for the control thread.
+///
+/// `ShaperDesign` carries its impulses inline and makes every command about 300 bytes; boxing it
+/// would allocate, and the queue's slots are fixed-size anyway.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
     /// Ramp a joint to `angle` (rad, inside its limits) at `velocity` (rad/s, in
@@ -93,7 +97,12 @@ fn rejected<T>(msg: String) -> Result<T, Rejected> {
 
 impl Command {
     /// A move, checked against the joint's limits and velocity.
-    pub fn move_to(cfg: &Config, joint: JointIndex, angle: f64, velocity: Option<f64>) -> Result<Command, Rejected> {
+    pub fn move_to(
+        cfg: &Config,
+        joint: JointIndex,
+        angle: f64,
+        velocity: Option<f64>,
+    ) -> Result<Command, Rejected> {
         let j = cfg.joint(joint);
         if !angle.is_finite() || !j.contains(angle) {
             return rejected(format!(
@@ -109,28 +118,63 @@ impl Command {
                 ));
             }
         }
-        Ok(Command::MoveTo { joint, angle, velocity })
+        Ok(Command::MoveTo {
+            joint,
+            angle,
+            velocity,
+        })
     }
 
     /// A note, checked against the note map and MIDI ranges.
-    pub fn note(cfg: &Config, note: i64, velocity: i64, at_unix_ns: Option<u64>) -> Result<Command, Rejected> {
+    pub fn note(
+        cfg: &Config,
+        note: i64,
+        velocity: i64,
+        at_unix_ns: Option<u64>,
+    ) -> Result<Command, Rejected> {
         if !(0..=127).contains(&velocity) {
-            return rejected(format!("note velocity {velocity} is out of range: allowed 0..=127"));
+            return rejected(format!(
+                "note velocity {velocity} is out of range: allowed 0..=127"
+            ));
         }
-        let index = u8::try_from(note).ok().filter(|n| *n <= 127).and_then(|n| cfg.note_index(n));
+        let index = u8::try_from(note)
+            .ok()
+            .filter(|n| *n <= 127)
+            .and_then(|n| cfg.note_index(n));
         let Some(index) = index else {
             let mapped: Vec<String> = cfg.notes.iter().map(|n| n.note.to_string()).collect();
-            return rejected(format!("note {note} is not in the note map: mapped notes are {}", mapped.join(", ")));
+            return rejected(format!(
+                "note {note} is not in the note map: mapped notes are {}",
+                mapped.join(", ")
+            ));
         };
-        Ok(Command::Note { index, note: note as u8, velocity: velocity as u8, at_unix_ns })
+        Ok(Command::Note {
+            index,
+            note: note as u8,
+            velocity: velocity as u8,
+            at_unix_ns,
+        })
     }
 
     /// A live redesign of a joint's shaper.
-    pub fn shaper_design(cfg: &Config, joint: JointIndex, kind: ShaperType, wn: f64, zeta: f64) -> Result<Command, Rejected> {
+    pub fn shaper_design(
+        cfg: &Config,
+        joint: JointIndex,
+        kind: ShaperType,
+        wn: f64,
+        zeta: f64,
+    ) -> Result<Command, Rejected> {
         let j = cfg.joint(joint);
         let vtol = j.shaper.map_or(shaper::DEFAULT_VTOL, |s| s.vtol);
-        let impulses = design(kind, wn, zeta, vtol).map_err(|e| Rejected(format!("joint {}: {}", j.name, e.message())))?;
-        Ok(Command::ShaperDesign { joint, kind, wn, zeta, impulses })
+        let impulses = design(kind, wn, zeta, vtol)
+            .map_err(|e| Rejected(format!("joint {}: {}", j.name, e.message())))?;
+        Ok(Command::ShaperDesign {
+            joint,
+            kind,
+            wn,
+            zeta,
+            impulses,
+        })
     }
 }
 
@@ -144,7 +188,10 @@ mod tests {
         let sh = cfg.joint_index("shoulder").unwrap();
         assert!(Command::move_to(&cfg, sh, 0.5, None).is_ok());
         let e = Command::move_to(&cfg, sh, 1.7, None).unwrap_err();
-        assert_eq!(e.0, "angle 1.7 rad for joint shoulder is outside its limits [-1.2, 1.6] rad");
+        assert_eq!(
+            e.0,
+            "angle 1.7 rad for joint shoulder is outside its limits [-1.2, 1.6] rad"
+        );
         assert!(Command::move_to(&cfg, sh, f64::NAN, None).is_err());
         let e = Command::move_to(&cfg, sh, 0.5, Some(4.0)).unwrap_err();
         assert!(e.0.contains("(0, 3.45]"), "{e}");
@@ -154,7 +201,9 @@ mod tests {
     #[test]
     fn notes_must_be_mapped() {
         let cfg = Config::builtin_sim();
-        let Command::Note { index, note, .. } = Command::note(&cfg, 42, 100, None).unwrap() else { panic!() };
+        let Command::Note { index, note, .. } = Command::note(&cfg, 42, 100, None).unwrap() else {
+            panic!()
+        };
         assert_eq!((cfg.notes[index.get()].note, note), (42, 42));
         let e = Command::note(&cfg, 37, 100, None).unwrap_err();
         assert!(e.0.contains("38, 42, 46, 49, 51"), "{e}");
@@ -166,7 +215,9 @@ mod tests {
     fn a_redesign_carries_the_designed_impulses() {
         let cfg = Config::builtin_sim();
         let sh = cfg.joint_index("shoulder").unwrap();
-        let Command::ShaperDesign { impulses, .. } = Command::shaper_design(&cfg, sh, ShaperType::Zvd, 8.5, 0.1).unwrap() else {
+        let Command::ShaperDesign { impulses, .. } =
+            Command::shaper_design(&cfg, sh, ShaperType::Zvd, 8.5, 0.1).unwrap()
+        else {
             panic!()
         };
         assert_eq!(impulses, ShaperType::Zvd.design(8.5, 0.1).unwrap());

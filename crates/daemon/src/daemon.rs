@@ -27,6 +27,10 @@ use crate::telemetry::Telemetry;
 pub const COMMAND_QUEUE: usize = 1024;
 /// Capacity of the control -> logger record queue: over 10 s of 4 joints at 1 kHz.
 pub const RECORD_QUEUE: usize = 1 << 16;
+/// Slack on every reply deadline under `--sim`: the simulated servos answer from an ordinary
+/// thread, whose wake-up on a loaded machine can take milliseconds (a U2D2 has its own allowance,
+/// `bus.usb_allowance_us`).
+pub const SIM_REPLY_ALLOWANCE: Duration = Duration::from_millis(3);
 /// SCHED_FIFO priority the control thread asks for.
 pub const RT_PRIORITY: i32 = 80;
 
@@ -60,6 +64,8 @@ pub struct Finished {
     pub report: RunReport,
     /// The MCAP files written.
     pub logs: Vec<PathBuf>,
+    /// CPU time of the logger thread, s.
+    pub logger_cpu_s: f64,
     /// How long it ran.
     pub ran_for: Duration,
     /// OSC messages received, accepted, rejected.
@@ -123,6 +129,10 @@ impl Daemon {
             };
             let arm = simarm::spawn(&cfg, &link, Some(logger.sender()))
                 .with_context(|| format!("cannot start the simulated arm at {}", link.display()))?;
+            if !opts.no_realtime {
+                // Like hardware, the simulated servos answer on time whatever else the machine does.
+                crate::rt::raise_threads_named(simarm::SERVER_THREAD, RT_PRIORITY - 10);
+            }
             (Some(arm), link)
         } else {
             match &cfg.bus.port {
@@ -130,7 +140,7 @@ impl Daemon {
                 BusPort::Sim => unreachable!("use_sim covers the simulated port"),
             }
         };
-        let bus = open_bus(&port, &cfg, &shared)?;
+        let bus = open_bus(&port, &cfg, use_sim, &shared)?;
 
         let telemetry = Arc::new(Telemetry::new(cfg.joints.len()));
         let server = osc::spawn(&cfg, commands_tx, Arc::new(logger.sender()), telemetry.clone())
@@ -145,6 +155,7 @@ impl Daemon {
             watchdog_ms: cfg.safety.bus_watchdog_ms,
             torque_off_on_exit: cfg.safety.torque_off_on_exit,
             rt_priority: if opts.no_realtime { 0 } else { RT_PRIORITY },
+            return_delay_us: cfg.bus.return_delay_us,
         };
         let control = {
             let shared = shared.clone();
@@ -239,14 +250,15 @@ impl Daemon {
             o.shutdown();
         }
         crate::logger::tracing_layer::attach(None);
-        let logs = self.logger.take().map(Logger::finish).unwrap_or_default();
+        let log = self.logger.take().map(Logger::finish).unwrap_or_default();
         if let Some(s) = self.sim.take() {
             s.pty.shutdown();
         }
         drop(self.sim_dir.take());
         Finished {
             report,
-            logs,
+            logs: log.files,
+            logger_cpu_s: log.cpu_s,
             ran_for: self.started.elapsed(),
             osc,
         }
@@ -255,10 +267,14 @@ impl Daemon {
 
 /// Open the bus; on hardware, wait for the port to appear (retrying every 500 ms, saying so once)
 /// rather than give up, unless shutdown is asked for meanwhile.
-fn open_bus(port: &Path, cfg: &Config, shared: &LoopShared) -> anyhow::Result<DxlLink> {
+fn open_bus(port: &Path, cfg: &Config, sim: bool, shared: &LoopShared) -> anyhow::Result<DxlLink> {
+    let mut allowance = Duration::from_micros(u64::from(cfg.bus.usb_allowance_us));
+    if sim {
+        allowance = allowance.max(SIM_REPLY_ALLOWANCE);
+    }
     let timing = Timing {
         return_delay: Duration::from_micros(u64::from(cfg.bus.return_delay_us)),
-        usb_allowance: Duration::from_micros(u64::from(cfg.bus.usb_allowance_us)),
+        usb_allowance: allowance,
         ..Timing::default()
     };
     let mut warned = false;

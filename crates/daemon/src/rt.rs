@@ -63,6 +63,32 @@ pub fn request_realtime(priority: i32) -> RtGrant {
     RtGrant { fifo, mlock }
 }
 
+/// Give the threads of this process called `name` SCHED_FIFO at `priority` (the simulated servos
+/// answer from such a thread and must keep up with the control loop). Returns how many were
+/// raised; refusals are skipped.
+pub fn raise_threads_named(name: &str, priority: i32) -> usize {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0;
+    };
+    let mut n = 0;
+    for t in tasks.flatten() {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        let Ok(tid) = t.file_name().to_string_lossy().parse::<libc::pid_t>() else {
+            continue;
+        };
+        if comm.trim_end() == name {
+            let param = libc::sched_param {
+                sched_priority: priority,
+            };
+            // SAFETY: plain syscall on a thread id of this process with a valid parameter.
+            if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } == 0 {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
 /// Nanoseconds on CLOCK_MONOTONIC: the control loop's time base.
 pub fn monotonic_ns() -> u64 {
     clock_ns(libc::CLOCK_MONOTONIC)

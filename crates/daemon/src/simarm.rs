@@ -19,6 +19,8 @@ use crate::logger::{LogSender, Record};
 /// Inertia of the links on the mount seen at the shoulder, kg·m² (small against the servo, so the
 /// horn follows its goal and the mode seen from the command is the mount's).
 pub const LINK_INERTIA: f64 = 0.02;
+/// Name of the simulator's serving thread (given by the `dynamixel` crate).
+pub const SERVER_THREAD: &str = "dxl-pty-sim";
 /// Rate of the simulated IMU, Hz.
 pub const IMU_HZ: f64 = 500.0;
 

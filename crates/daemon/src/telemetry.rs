@@ -48,7 +48,12 @@ pub struct Telemetry {
 impl Telemetry {
     /// Telemetry for `joints` joints, every value invalid until stored.
     pub fn new(joints: usize) -> Self {
-        let joints = (0..joints).map(|_| JointSlots { position: Slot::new(), link: Slot::new() }).collect();
+        let joints = (0..joints)
+            .map(|_| JointSlots {
+                position: Slot::new(),
+                link: Slot::new(),
+            })
+            .collect();
         Telemetry { joints }
     }
 
@@ -123,7 +128,10 @@ mod tests {
         let mut last = -1.0;
         while !writer.is_finished() {
             if let Some(v) = t.position(j) {
-                assert!(v >= last && (v * 1e3 - (v * 1e3).round()).abs() < 1e-6, "{v}");
+                assert!(
+                    v >= last && (v * 1e3 - (v * 1e3).round()).abs() < 1e-6,
+                    "{v}"
+                );
                 last = v;
             }
         }

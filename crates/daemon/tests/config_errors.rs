@@ -58,10 +58,16 @@ fn the_base_config_is_valid() {
     assert_eq!(cfg.bus.port, BusPort::Device("/dev/ttyUSB0".into()));
     assert_eq!(cfg.joints.len(), 2);
     let sh = cfg.joints[0].shaper.unwrap();
-    assert_eq!((sh.kind, sh.wn, sh.zeta, sh.enabled), (ShaperType::Zvd, 9.62, 0.1, true));
+    assert_eq!(
+        (sh.kind, sh.wn, sh.zeta, sh.enabled),
+        (ShaperType::Zvd, 9.62, 0.1, true)
+    );
     let stick = cfg.joint_index("stick").unwrap();
     assert_eq!(cfg.notes[0].strike.unwrap().joint, stick);
-    assert_eq!(cfg.notes[0].pose, vec![(cfg.joint_index("shoulder").unwrap(), 0.35)]);
+    assert_eq!(
+        cfg.notes[0].pose,
+        vec![(cfg.joint_index("shoulder").unwrap(), 0.35)]
+    );
     // Defaults.
     assert_eq!(cfg.osc.telemetry_hz, 50);
     assert_eq!(cfg.log.flush_ms, 500);
@@ -71,44 +77,149 @@ fn the_base_config_is_valid() {
 
 #[test]
 fn unknown_keys_are_refused_everywhere() {
-    refused(&edit("baud = 1000000", "baud = 1000000\nbaudrate = 3"), 4, 1, &["unknown field `baudrate`"]);
-    refused(&edit("max_velocity = 3.45", "max_velocity = 3.45\nspeed = 1"), 14, 1, &["unknown field `speed`"]);
-    refused(&edit("zeta = 0.1 }", "zeta = 0.1, damping = 1 }"), 14, 49, &["unknown field `damping`"]);
-    refused(&format!("{BASE}[extra]\nx = 1\n"), 25, 2, &["unknown field `extra`"]);
+    refused(
+        &edit("baud = 1000000", "baud = 1000000\nbaudrate = 3"),
+        4,
+        1,
+        &["unknown field `baudrate`"],
+    );
+    refused(
+        &edit("max_velocity = 3.45", "max_velocity = 3.45\nspeed = 1"),
+        14,
+        1,
+        &["unknown field `speed`"],
+    );
+    refused(
+        &edit("zeta = 0.1 }", "zeta = 0.1, damping = 1 }"),
+        14,
+        49,
+        &["unknown field `damping`"],
+    );
+    refused(
+        &format!("{BASE}[extra]\nx = 1\n"),
+        25,
+        2,
+        &["unknown field `extra`"],
+    );
 }
 
 #[test]
 fn a_note_naming_a_missing_joint_is_refused() {
-    refused(&edit("pose = { shoulder", "pose = { shouldr"), 23, 10, &["shouldr", "joints are shoulder, stick"]);
-    refused(&edit("joint = \"stick\"", "joint = \"stik\""), 24, 20, &["note 38: strike", "\"stik\""]);
+    refused(
+        &edit("pose = { shoulder", "pose = { shouldr"),
+        23,
+        10,
+        &["shouldr", "joints are shoulder, stick"],
+    );
+    refused(
+        &edit("joint = \"stick\"", "joint = \"stik\""),
+        24,
+        20,
+        &["note 38: strike", "\"stik\""],
+    );
 }
 
 #[test]
 fn repeated_ids_and_names_are_refused() {
-    refused(&edit("id = 4", "id = 1"), 17, 6, &["id 1 is already joint shoulder's"]);
-    refused(&edit("name = \"stick\"", "name = \"shoulder\""), 16, 8, &["\"shoulder\" is used twice"]);
-    refused(&format!("{BASE}[[note]]\nnote = 38\npose = {{ stick = 0.1 }}\n"), 26, 8, &["note 38 is mapped twice"]);
+    refused(
+        &edit("id = 4", "id = 1"),
+        17,
+        6,
+        &["id 1 is already joint shoulder's"],
+    );
+    refused(
+        &edit("name = \"stick\"", "name = \"shoulder\""),
+        16,
+        8,
+        &["\"shoulder\" is used twice"],
+    );
+    refused(
+        &format!("{BASE}[[note]]\nnote = 38\npose = {{ stick = 0.1 }}\n"),
+        26,
+        8,
+        &["note 38 is mapped twice"],
+    );
 }
 
 #[test]
 fn reversed_limits_and_rest_outside_them_are_refused() {
-    refused(&edit("max = 1.6", "max = -1.6"), 12, 7, &["max = -1.6 rad is not above min = -1.2 rad"]);
-    refused(&edit("max_velocity = 3.45", "max_velocity = 3.45\nrest = 2.0"), 14, 8, &["rest = 2 rad", "[-1.2, 1.6]"]);
-    refused(&edit("pose = { shoulder = 0.35 }", "pose = { shoulder = 1.7 }"), 23, 21, &["outside joint shoulder's limits"]);
-    refused(&edit("down = 0.6", "down = 0.9"), 24, 36, &["strike.down = 0.9 rad", "[-0.8, 0.8]"]);
+    refused(
+        &edit("max = 1.6", "max = -1.6"),
+        12,
+        7,
+        &["max = -1.6 rad is not above min = -1.2 rad"],
+    );
+    refused(
+        &edit("max_velocity = 3.45", "max_velocity = 3.45\nrest = 2.0"),
+        14,
+        8,
+        &["rest = 2 rad", "[-1.2, 1.6]"],
+    );
+    refused(
+        &edit("pose = { shoulder = 0.35 }", "pose = { shoulder = 1.7 }"),
+        23,
+        21,
+        &["outside joint shoulder's limits"],
+    );
+    refused(
+        &edit("down = 0.6", "down = 0.9"),
+        24,
+        36,
+        &["strike.down = 0.9 rad", "[-0.8, 0.8]"],
+    );
 }
 
 #[test]
 fn out_of_range_values_name_the_range() {
     refused(&edit("id = 4", "id = 253"), 17, 6, &["id = 253", "0..=252"]);
-    refused(&edit("baud = 1000000", "baud = 1000001"), 3, 8, &["1000001", "1000000, 2000000"]);
-    refused(&edit("rate_hz = 1000", "rate_hz = 20000"), 6, 11, &["loop.rate_hz = 20000 Hz", "50..=2000"]);
-    refused(&edit("state_hz = 200", "state_hz = 300"), 7, 12, &["does not divide", "250"]);
-    refused(&edit("min = -1.2", "min = -7"), 11, 7, &["min = -7 rad", "allowed [-3.14159"]);
-    refused(&edit("max_velocity = 6.0", "max_velocity = 0"), 20, 16, &["would never move"]);
-    refused(&edit("return_delay_us = 0", "return_delay_us = 3"), 4, 19, &["multiple of 2 us"]);
-    refused(&edit("hold_ms = 40", "hold_ms = 0"), 24, 51, &["hold_ms = 0 ms", "1..=2000"]);
-    refused(&edit("name = \"stick\"", "name = \"Stick!\""), 16, 8, &["a-z, 0-9"]);
+    refused(
+        &edit("baud = 1000000", "baud = 1000001"),
+        3,
+        8,
+        &["1000001", "1000000, 2000000"],
+    );
+    refused(
+        &edit("rate_hz = 1000", "rate_hz = 20000"),
+        6,
+        11,
+        &["loop.rate_hz = 20000 Hz", "50..=2000"],
+    );
+    refused(
+        &edit("state_hz = 200", "state_hz = 300"),
+        7,
+        12,
+        &["does not divide", "250"],
+    );
+    refused(
+        &edit("min = -1.2", "min = -7"),
+        11,
+        7,
+        &["min = -7 rad", "allowed [-3.14159"],
+    );
+    refused(
+        &edit("max_velocity = 6.0", "max_velocity = 0"),
+        20,
+        16,
+        &["would never move"],
+    );
+    refused(
+        &edit("return_delay_us = 0", "return_delay_us = 3"),
+        4,
+        19,
+        &["multiple of 2 us"],
+    );
+    refused(
+        &edit("hold_ms = 40", "hold_ms = 0"),
+        24,
+        51,
+        &["hold_ms = 0 ms", "1..=2000"],
+    );
+    refused(
+        &edit("name = \"stick\"", "name = \"Stick!\""),
+        16,
+        8,
+        &["a-z, 0-9"],
+    );
 }
 
 #[test]
@@ -120,11 +231,27 @@ fn non_finite_numbers_are_refused() {
 
 #[test]
 fn invalid_shaper_params_are_refused() {
-    refused(&edit("type = \"zvd\"", "type = \"zvx\""), 14, 19, &["unknown shaper type `zvx`", "zv, zvd"]);
-    refused(&edit("zeta = 0.1", "zeta = 1.5"), 14, 44, &["zeta = 1.5", "allowed [0, 1)"]);
+    refused(
+        &edit("type = \"zvd\"", "type = \"zvx\""),
+        14,
+        19,
+        &["unknown shaper type `zvx`", "zv, zvd"],
+    );
+    refused(
+        &edit("zeta = 0.1", "zeta = 1.5"),
+        14,
+        44,
+        &["zeta = 1.5", "allowed [0, 1)"],
+    );
     refused(&edit("wn = 9.62", "wn = -1"), 14, 31, &["wn = -1 rad/s"]);
-    refused(&edit("zeta = 0.1 }", "zeta = 0.1, vtol = 0.05 }"), 14, 56, &["vtol applies only to ei"]);
-    let ei = edit("type = \"zvd\"", "type = \"ei\"").replace("zeta = 0.1 }", "zeta = 0.1, vtol = 0.9 }");
+    refused(
+        &edit("zeta = 0.1 }", "zeta = 0.1, vtol = 0.05 }"),
+        14,
+        56,
+        &["vtol applies only to ei"],
+    );
+    let ei =
+        edit("type = \"zvd\"", "type = \"ei\"").replace("zeta = 0.1 }", "zeta = 0.1, vtol = 0.9 }");
     refused(&ei, 14, 55, &["vtol = 0.9"]);
 }
 
@@ -132,16 +259,43 @@ fn invalid_shaper_params_are_refused() {
 fn a_bus_that_cannot_carry_the_rates_is_refused_with_the_fix() {
     // A full state read every tick, with a USB round trip of 1 ms each: no baud rate helps; point
     // at state_hz and advise a state rate.
-    let e = refused(&edit("state_hz = 200", "state_hz = 1000"), 7, 12, &["bus cannot carry", "lower loop.state_hz to"]);
+    let e = refused(
+        &edit("state_hz = 200", "state_hz = 1000"),
+        7,
+        12,
+        &["bus cannot carry", "lower loop.state_hz to"],
+    );
     assert!(!e.message.contains("raise bus.baud"), "{e}");
     // The advice is right: the suggested state rate is accepted.
-    let advised: u32 = e.message.split("lower loop.state_hz to ").nth(1).unwrap()
-        .split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap();
-    Config::parse(&edit("state_hz = 200", &format!("state_hz = {advised}")), "arm.toml").unwrap();
+    let advised: u32 = e
+        .message
+        .split("lower loop.state_hz to ")
+        .nth(1)
+        .unwrap()
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    Config::parse(
+        &edit("state_hz = 200", &format!("state_hz = {advised}")),
+        "arm.toml",
+    )
+    .unwrap();
     // The factory return delay (500 us) with reads at 200 Hz does not fit either.
-    refused(&edit("return_delay_us = 0", "return_delay_us = 500"), 7, 12, &["return_delay_us = 0"]);
+    refused(
+        &edit("return_delay_us = 0", "return_delay_us = 500"),
+        7,
+        12,
+        &["return_delay_us = 0"],
+    );
     // At 57600 baud even the writes do not fit: point at the baud.
-    refused(&edit("baud = 1000000", "baud = 57600"), 3, 8, &["raise bus.baud to 1000000"]);
+    refused(
+        &edit("baud = 1000000", "baud = 57600"),
+        3,
+        8,
+        &["raise bus.baud to 1000000"],
+    );
 }
 
 #[test]
@@ -167,7 +321,9 @@ fn load_reports_the_path_and_missing_files() {
     std::fs::write(&path, edit("id = 4", "id = 1")).unwrap();
     let e = Config::load(&path).unwrap_err().to_string();
     assert!(e.starts_with(&format!("{}:17:6: ", path.display())), "{e}");
-    let e = Config::load(&dir.path().join("none.toml")).unwrap_err().to_string();
+    let e = Config::load(&dir.path().join("none.toml"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("none.toml: cannot read the config"), "{e}");
 }
 
@@ -176,14 +332,20 @@ fn builtin_sim_config_is_the_3rdarm() {
     let cfg = Config::builtin_sim();
     assert_eq!(cfg.bus.port, BusPort::Sim);
     let names: Vec<(&str, u8)> = cfg.joints.iter().map(|j| (j.name.as_str(), j.id)).collect();
-    assert_eq!(names, [("shoulder", 1), ("elbow", 2), ("wrist", 3), ("stick", 4)]);
+    assert_eq!(
+        names,
+        [("shoulder", 1), ("elbow", 2), ("wrist", 3), ("stick", 4)]
+    );
     let shoulder = &cfg.joints[0];
     assert_eq!(shoulder.max_velocity, 3.45);
     let sh = shoulder.shaper.unwrap();
     assert_eq!((sh.kind, sh.wn, sh.zeta), (ShaperType::Zvd, 9.62, 0.1));
     let notes: Vec<u8> = cfg.notes.iter().map(|n| n.note).collect();
     assert_eq!(notes, [38, 42, 46, 49, 51]);
-    assert!(cfg.notes.iter().all(|n| n.strike.map(|s| s.joint) == cfg.joint_index("stick")));
+    assert!(cfg
+        .notes
+        .iter()
+        .all(|n| n.strike.map(|s| s.joint) == cfg.joint_index("stick")));
     assert_eq!(cfg.osc.listen.to_string(), "127.0.0.1:7400");
     assert_eq!(cfg.osc.reply.to_string(), "127.0.0.1:7401");
     assert_eq!(cfg.log.dir, Path::new("logs"));

@@ -24,11 +24,19 @@ impl Rng {
 }
 
 fn msg(addr: &str, args: Vec<OscType>) -> OscPacket {
-    OscPacket::Message(OscMessage { addr: addr.into(), args })
+    OscPacket::Message(OscMessage {
+        addr: addr.into(),
+        args,
+    })
 }
 
 fn nest(p: OscPacket, depth: usize, tag: OscTime) -> OscPacket {
-    (0..depth).fold(p, |p, _| OscPacket::Bundle(OscBundle { timetag: tag, content: vec![p] }))
+    (0..depth).fold(p, |p, _| {
+        OscPacket::Bundle(OscBundle {
+            timetag: tag,
+            content: vec![p],
+        })
+    })
 }
 
 /// `inner` wrapped in `depth` 'immediately' bundles, built iteratively: rosc's encoder (and the
@@ -46,23 +54,39 @@ fn nest_bytes(inner: Vec<u8>, depth: usize) -> Vec<u8> {
 /// Valid datagrams to mutate.
 fn corpus() -> Vec<Vec<u8>> {
     use OscType::{Float as F, Int as I, String as S};
-    let imm = OscTime { seconds: 0, fractional: 1 };
+    let imm = OscTime {
+        seconds: 0,
+        fractional: 1,
+    };
     let packets = vec![
         msg("/arm/shoulder/angle", vec![F(0.5)]),
         msg("/arm/elbow/angle", vec![F(0.5), F(1.0)]),
         msg("/arm/note", vec![I(38), I(100)]),
         msg("/arm/shaper/enable", vec![I(1)]),
         msg("/arm/shoulder/shaper/enable", vec![I(0)]),
-        msg("/arm/shoulder/shaper", vec![S("zvd".into()), F(9.0), F(0.1)]),
+        msg(
+            "/arm/shoulder/shaper",
+            vec![S("zvd".into()), F(9.0), F(0.1)],
+        ),
         msg("/arm/condition", vec![S("unshaped".into())]),
         msg("/arm/torque", vec![I(1)]),
         msg("/arm/stop", vec![]),
         msg("/arm/home", vec![]),
         msg("/imu/shoulder/angle", vec![F(0.01)]),
-        nest(msg("/arm/note", vec![I(42), I(64)]), 3, from_unix_ns(NOW + 1_000_000_000)),
-        OscPacket::Bundle(OscBundle { timetag: imm, content: vec![msg("/arm/stop", vec![]), msg("/arm/home", vec![])] }),
+        nest(
+            msg("/arm/note", vec![I(42), I(64)]),
+            3,
+            from_unix_ns(NOW + 1_000_000_000),
+        ),
+        OscPacket::Bundle(OscBundle {
+            timetag: imm,
+            content: vec![msg("/arm/stop", vec![]), msg("/arm/home", vec![])],
+        }),
     ];
-    packets.iter().map(|p| encoder::encode(p).unwrap()).collect()
+    packets
+        .iter()
+        .map(|p| encoder::encode(p).unwrap())
+        .collect()
 }
 
 /// One hostile datagram.
@@ -96,7 +120,11 @@ fn hostile(rng: &mut Rng, corpus: &[Vec<u8>]) -> Vec<u8> {
         // NaN / inf arguments.
         3 => {
             let v = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MAX, -0.0][rng.below(5)];
-            encoder::encode(&msg("/arm/shoulder/angle", vec![OscType::Float(v), OscType::Double(f64::NAN)])).unwrap()
+            encoder::encode(&msg(
+                "/arm/shoulder/angle",
+                vec![OscType::Float(v), OscType::Double(f64::NAN)],
+            ))
+            .unwrap()
         }
         // Huge arrays: a type tag string of thousands of nested '['.
         4 => {
@@ -113,20 +141,38 @@ fn hostile(rng: &mut Rng, corpus: &[Vec<u8>]) -> Vec<u8> {
         }
         // Unknown addresses.
         5 => {
-            let addr: String = (0..1 + rng.below(30)).map(|_| (b'!' + rng.below(94) as u8) as char).collect();
-            encoder::encode(&msg(&format!("/{addr}"), vec![OscType::Int(rng.next() as i32)])).unwrap()
+            let addr: String = (0..1 + rng.below(30))
+                .map(|_| (b'!' + rng.below(94) as u8) as char)
+                .collect();
+            encoder::encode(&msg(
+                &format!("/{addr}"),
+                vec![OscType::Int(rng.next() as i32)],
+            ))
+            .unwrap()
         }
         // Bundles nested 100 deep (and deeper).
-        6 => nest_bytes(encoder::encode(&msg("/arm/stop", vec![])).unwrap(), 17 + rng.below(200)),
+        6 => nest_bytes(
+            encoder::encode(&msg("/arm/stop", vec![])).unwrap(),
+            17 + rng.below(200),
+        ),
         // Timetags far in the future.
         7 => {
-            let tag = OscTime { seconds: rng.next() as u32, fractional: rng.next() as u32 };
+            let tag = OscTime {
+                seconds: rng.next() as u32,
+                fractional: rng.next() as u32,
+            };
             encoder::encode(&nest(msg("/arm/home", vec![]), 1, tag)).unwrap()
         }
         // Pure noise.
         8 => (0..rng.below(600)).map(|_| rng.next() as u8).collect(),
         // Many arguments.
-        _ => encoder::encode(&msg("/arm/note", (0..rng.below(400)).map(|i| OscType::Int(i as i32)).collect())).unwrap(),
+        _ => encoder::encode(&msg(
+            "/arm/note",
+            (0..rng.below(400))
+                .map(|i| OscType::Int(i as i32))
+                .collect(),
+        ))
+        .unwrap(),
     }
 }
 
@@ -160,7 +206,12 @@ fn a_hundred_thousand_hostile_datagrams_never_panic_and_every_rejection_has_a_re
 
 /// Run `f` on a thread with a small stack: a recursion proportional to the input would overflow it.
 fn on_small_stack(f: impl FnOnce() + Send + 'static) {
-    std::thread::Builder::new().stack_size(256 * 1024).spawn(f).unwrap().join().unwrap();
+    std::thread::Builder::new()
+        .stack_size(256 * 1024)
+        .spawn(f)
+        .unwrap()
+        .join()
+        .unwrap();
 }
 
 #[test]
@@ -174,15 +225,26 @@ fn deep_nesting_cannot_exhaust_the_stack() {
             assert!(d.len() <= 65_507);
             let out = dec.decode(&d, NOW);
             assert_eq!(out.len(), 1);
-            assert!(out[0].result.as_ref().unwrap_err().contains("deeper than 16"));
+            assert!(out[0]
+                .result
+                .as_ref()
+                .unwrap_err()
+                .contains("deeper than 16"));
         }
         // 16 deep is fine.
-        assert!(matches!(dec.decode(&nest_bytes(stop, 16), NOW)[0].result, Ok(Action::Now(_))));
+        assert!(matches!(
+            dec.decode(&nest_bytes(stop, 16), NOW)[0].result,
+            Ok(Action::Now(_))
+        ));
         // 30 000 nested array tags in one message: refused before rosc builds (and drops) them.
         let mut b = b"/arm/home\0\0\0,".to_vec();
         b.extend(std::iter::repeat_n(b'[', 30_000));
         b.extend(std::iter::repeat_n(b']', 30_000));
         b.extend([0, 0, 0]);
-        assert!(dec.decode(&b, NOW)[0].result.as_ref().unwrap_err().contains("array"));
+        assert!(dec.decode(&b, NOW)[0]
+            .result
+            .as_ref()
+            .unwrap_err()
+            .contains("array"));
     });
 }

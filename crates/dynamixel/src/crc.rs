@@ -12,7 +12,11 @@ const fn base_table() -> [u16; 256] {
         let mut c = (i as u16) << 8;
         let mut b = 0;
         while b < 8 {
-            c = if c & 0x8000 != 0 { (c << 1) ^ POLY } else { c << 1 };
+            c = if c & 0x8000 != 0 {
+                (c << 1) ^ POLY
+            } else {
+                c << 1
+            };
             b += 1;
         }
         t[i] = c;
@@ -85,7 +89,11 @@ mod tests {
         for &b in data {
             c ^= u16::from(b) << 8;
             for _ in 0..8 {
-                c = if c & 0x8000 != 0 { (c << 1) ^ POLY } else { c << 1 };
+                c = if c & 0x8000 != 0 {
+                    (c << 1) ^ POLY
+                } else {
+                    c << 1
+                };
             }
         }
         c

@@ -50,9 +50,14 @@ impl<'a> Frame<'a> {
     /// As a typed instruction packet.
     pub fn instruction_packet(&self) -> Result<InstructionPacket<'a>, Error> {
         if self.is_status() {
-            return Err(Error::WrongKind { instruction: STATUS_INSTRUCTION });
+            return Err(Error::WrongKind {
+                instruction: STATUS_INSTRUCTION,
+            });
         }
-        Ok(InstructionPacket { id: self.id(), instruction: crate::Instruction::parse(self.instruction(), self.body)? })
+        Ok(InstructionPacket {
+            id: self.id(),
+            instruction: crate::Instruction::parse(self.instruction(), self.body)?,
+        })
     }
 }
 
@@ -81,7 +86,12 @@ enum Scan {
 impl<const N: usize> Decoder<N> {
     /// An empty decoder.
     pub const fn new() -> Self {
-        Decoder { raw: [0; N], len: 0, body: [0; N], yielded: 0 }
+        Decoder {
+            raw: [0; N],
+            len: 0,
+            body: [0; N],
+            yielded: 0,
+        }
     }
 
     /// Forget buffered bytes (a servo does this after an inter-byte gap over 1.5 ms).
@@ -115,7 +125,10 @@ impl<const N: usize> Decoder<N> {
                 Scan::Bad(e) => return Some(Err(e)),
                 Scan::Frame { total, body_len } => {
                     self.yielded = total;
-                    return Some(Ok(Frame { bytes: &self.raw[..total], body: &self.body[..body_len] }));
+                    return Some(Ok(Frame {
+                        bytes: &self.raw[..total],
+                        body: &self.body[..body_len],
+                    }));
                 }
             }
         }
@@ -144,7 +157,10 @@ impl<const N: usize> Decoder<N> {
         } else if length < 3 {
             Some(Error::BadLength(length))
         } else if total > N {
-            Some(Error::TooLong { length: total, max: N })
+            Some(Error::TooLong {
+                length: total,
+                max: N,
+            })
         } else {
             None
         };
@@ -253,7 +269,13 @@ mod tests {
     fn oversize_packets_are_rejected_within_bounds() {
         let mut d: Decoder<16> = Decoder::new();
         let mut input: &[u8] = &[0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x30, 0x00, 0x01];
-        assert_eq!(d.decode(&mut input).unwrap().err(), Some(Error::TooLong { length: 55, max: 16 }));
+        assert_eq!(
+            d.decode(&mut input).unwrap().err(),
+            Some(Error::TooLong {
+                length: 55,
+                max: 16
+            })
+        );
         assert!(d.decode(&mut input).is_none());
     }
 }

@@ -65,22 +65,42 @@ pub enum Error {
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
-            Error::BufferTooSmall { needed } => write!(f, "output buffer too small: {needed} bytes needed"),
-            Error::TooLong { length, max } => write!(f, "packet of {length} bytes exceeds the maximum {max}"),
+            Error::BufferTooSmall { needed } => {
+                write!(f, "output buffer too small: {needed} bytes needed")
+            }
+            Error::TooLong { length, max } => {
+                write!(f, "packet of {length} bytes exceeds the maximum {max}")
+            }
             Error::BadHeader => write!(f, "packet does not start with FF FF FD 00"),
             Error::BadId(id) => write!(f, "id {id} is invalid (allowed 0..=252, 254 broadcast)"),
             Error::BadLength(l) => write!(f, "LEN field {l} is too small for the packet"),
-            Error::Truncated { needed, got } => write!(f, "packet truncated: {got} of {needed} bytes"),
+            Error::Truncated { needed, got } => {
+                write!(f, "packet truncated: {got} of {needed} bytes")
+            }
             Error::BadCrc { received, computed } => {
-                write!(f, "CRC mismatch: received {received:#06X}, computed {computed:#06X}")
+                write!(
+                    f,
+                    "CRC mismatch: received {received:#06X}, computed {computed:#06X}"
+                )
             }
             Error::UnknownInstruction(i) => write!(f, "unknown instruction {i:#04X}"),
-            Error::BadParams { instruction, reason } => {
-                write!(f, "bad parameters for instruction {instruction:#04X}: {reason}")
+            Error::BadParams {
+                instruction,
+                reason,
+            } => {
+                write!(
+                    f,
+                    "bad parameters for instruction {instruction:#04X}: {reason}"
+                )
             }
-            Error::WrongKind { instruction } => write!(f, "unexpected packet kind (instruction {instruction:#04X})"),
+            Error::WrongKind { instruction } => {
+                write!(f, "unexpected packet kind (instruction {instruction:#04X})")
+            }
             Error::DataLength { id, expected, got } => {
-                write!(f, "data for id {id} has {got} bytes, the transaction needs {expected}")
+                write!(
+                    f,
+                    "data for id {id} has {got} bytes, the transaction needs {expected}"
+                )
             }
         }
     }

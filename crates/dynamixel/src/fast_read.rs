@@ -39,7 +39,13 @@ pub struct FastBlocks<'a, I> {
 pub fn blocks<'a, I: Iterator<Item = usize>>(packet: &'a [u8], lengths: I) -> FastBlocks<'a, I> {
     let head = PREFIX_LEN + 1;
     let crc = crc::checksum(packet.get(..head).unwrap_or(&[]));
-    FastBlocks { packet, lengths, pos: head, crc, done: false }
+    FastBlocks {
+        packet,
+        lengths,
+        pos: head,
+        crc,
+        done: false,
+    }
 }
 
 impl<'a, I: Iterator<Item = usize>> Iterator for FastBlocks<'a, I> {
@@ -61,15 +67,22 @@ impl<'a, I: Iterator<Item = usize>> FastBlocks<'a, I> {
     fn step(&mut self) -> Option<Result<FastBlock<'a>, Error>> {
         let p = self.packet;
         if p.len() < PREFIX_LEN + 1 || p[4] != BROADCAST_ID || p[7] != STATUS_INSTRUCTION {
-            return Some(Err(Error::WrongKind { instruction: p.get(7).copied().unwrap_or(0) }));
+            return Some(Err(Error::WrongKind {
+                instruction: p.get(7).copied().unwrap_or(0),
+            }));
         }
         let Some(n) = self.lengths.next() else {
-            return (self.pos != p.len())
-                .then_some(Err(Error::BadParams { instruction: STATUS_INSTRUCTION, reason: "reply longer than the blocks requested" }));
+            return (self.pos != p.len()).then_some(Err(Error::BadParams {
+                instruction: STATUS_INSTRUCTION,
+                reason: "reply longer than the blocks requested",
+            }));
         };
         let end = self.pos + 2 + n;
         let Some(block) = p.get(self.pos..end + 2) else {
-            return Some(Err(Error::Truncated { needed: end + 2, got: p.len() }));
+            return Some(Err(Error::Truncated {
+                needed: end + 2,
+                got: p.len(),
+            }));
         };
         let computed = crc::update(self.crc, &block[..2 + n]);
         let received = u16::from_le_bytes([block[2 + n], block[3 + n]]);
@@ -79,14 +92,21 @@ impl<'a, I: Iterator<Item = usize>> FastBlocks<'a, I> {
         // The running CRC continues over the block's own CRC bytes.
         self.crc = crc::update(computed, &block[2 + n..]);
         self.pos = end + 2;
-        Some(Ok(FastBlock { id: block[1], error: ErrorField::from_byte(block[0]), data: &block[2..2 + n] }))
+        Some(Ok(FastBlock {
+            id: block[1],
+            error: ErrorField::from_byte(block[0]),
+            data: &block[2..2 + n],
+        }))
     }
 }
 
 /// Emit a fast-read reply holding `blocks` into `buf`; returns the packet length.
 pub fn encode_reply(buf: &mut [u8], blocks: &[FastBlock<'_>]) -> Result<usize, Error> {
     let length = 1 + blocks.iter().map(|b| 4 + b.data.len()).sum::<usize>();
-    let length = u16::try_from(length).map_err(|_| Error::TooLong { length: length + PREFIX_LEN, max: u16::MAX as usize + PREFIX_LEN })?;
+    let length = u16::try_from(length).map_err(|_| Error::TooLong {
+        length: length + PREFIX_LEN,
+        max: u16::MAX as usize + PREFIX_LEN,
+    })?;
     let mut w = PacketWriter::start_unstuffed(buf, BROADCAST_ID, STATUS_INSTRUCTION)?;
     w.announce_length(length);
     for (i, b) in blocks.iter().enumerate() {

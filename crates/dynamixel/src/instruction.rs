@@ -113,7 +113,9 @@ impl<'a> SyncWrite<'a> {
     }
     /// `(id, data)` per servo.
     pub fn iter(&self) -> impl Iterator<Item = (u8, &'a [u8])> + 'a {
-        self.blocks.chunks_exact(1 + usize::from(self.length)).map(|c| (c[0], &c[1..]))
+        self.blocks
+            .chunks_exact(1 + usize::from(self.length))
+            .map(|c| (c[0], &c[1..]))
     }
 }
 
@@ -156,9 +158,13 @@ impl<'a> BulkWrite<'a> {
     fn validate(raw: &[u8]) -> bool {
         let mut rest = raw;
         while !rest.is_empty() {
-            let Some((head, tail)) = rest.split_at_checked(5) else { return false };
+            let Some((head, tail)) = rest.split_at_checked(5) else {
+                return false;
+            };
             let n = usize::from(u16::from_le_bytes([head[3], head[4]]));
-            let Some((_, tail)) = tail.split_at_checked(n) else { return false };
+            let Some((_, tail)) = tail.split_at_checked(n) else {
+                return false;
+            };
             rest = tail;
         }
         true
@@ -236,11 +242,19 @@ fn u16_at(p: &[u8], i: usize) -> u16 {
 impl<'a> Instruction<'a> {
     /// Parse from an instruction byte and unstuffed parameters.
     pub fn parse(instruction: u8, p: &'a [u8]) -> Result<Self, Error> {
-        let bad = |reason| Err(Error::BadParams { instruction, reason });
+        let bad = |reason| {
+            Err(Error::BadParams {
+                instruction,
+                reason,
+            })
+        };
         Ok(match instruction {
             code::PING if p.is_empty() => Instruction::Ping,
             code::PING => return bad("ping takes no parameters"),
-            code::READ if p.len() == 4 => Instruction::Read { address: u16_at(p, 0), length: u16_at(p, 2) },
+            code::READ if p.len() == 4 => Instruction::Read {
+                address: u16_at(p, 0),
+                length: u16_at(p, 2),
+            },
             code::READ => return bad("read takes address and length (4 bytes)"),
             code::WRITE | code::REG_WRITE => {
                 if p.len() < 3 {
@@ -270,7 +284,11 @@ impl<'a> Instruction<'a> {
             },
             code::CONTROL_TABLE_BACKUP => match p {
                 [op @ (0x01 | 0x02), key @ ..] if key == BACKUP_KEY => {
-                    Instruction::ControlTableBackup(if *op == 1 { BackupOp::Store } else { BackupOp::Restore })
+                    Instruction::ControlTableBackup(if *op == 1 {
+                        BackupOp::Store
+                    } else {
+                        BackupOp::Restore
+                    })
                 }
                 _ => return bad("backup takes 0x01 (store) or 0x02 (restore) and the key CTRL"),
             },
@@ -280,9 +298,17 @@ impl<'a> Instruction<'a> {
                 }
                 let (address, length, ids) = (u16_at(p, 0), u16_at(p, 2), &p[4..]);
                 if instruction == code::SYNC_READ {
-                    Instruction::SyncRead { address, length, ids }
+                    Instruction::SyncRead {
+                        address,
+                        length,
+                        ids,
+                    }
                 } else {
-                    Instruction::FastSyncRead { address, length, ids }
+                    Instruction::FastSyncRead {
+                        address,
+                        length,
+                        ids,
+                    }
                 }
             }
             code::SYNC_WRITE => {
@@ -290,10 +316,15 @@ impl<'a> Instruction<'a> {
                     return bad("sync write needs address and length");
                 }
                 let (address, length, blocks) = (u16_at(p, 0), u16_at(p, 2), &p[4..]);
-                if length == 0 || blocks.is_empty() || blocks.len() % (1 + usize::from(length)) != 0 {
+                if length == 0 || blocks.is_empty() || blocks.len() % (1 + usize::from(length)) != 0
+                {
                     return bad("sync write blocks must be id + length bytes each");
                 }
-                Instruction::SyncWrite(SyncWrite { address, length, blocks })
+                Instruction::SyncWrite(SyncWrite {
+                    address,
+                    length,
+                    blocks,
+                })
             }
             code::BULK_READ | code::FAST_BULK_READ => {
                 if p.is_empty() || p.len() % 5 != 0 {
@@ -359,7 +390,16 @@ impl<'a> Instruction<'a> {
                 w.push(if op == BackupOp::Store { 1 } else { 2 })?;
                 w.push_slice(&BACKUP_KEY)?;
             }
-            Instruction::SyncRead { address, length, ids } | Instruction::FastSyncRead { address, length, ids } => {
+            Instruction::SyncRead {
+                address,
+                length,
+                ids,
+            }
+            | Instruction::FastSyncRead {
+                address,
+                length,
+                ids,
+            } => {
                 w.push_u16(address)?;
                 w.push_u16(length)?;
                 w.push_slice(ids)?;
@@ -413,20 +453,39 @@ pub fn encode_reboot(buf: &mut [u8], id: u8) -> Result<usize, Error> {
 }
 
 /// Sync read `length` bytes at `address` of `ids` (broadcast; replies come in `ids` order).
-pub fn encode_sync_read(buf: &mut [u8], address: u16, length: u16, ids: &[u8]) -> Result<usize, Error> {
-    Instruction::SyncRead { address, length, ids }.emit(BROADCAST_ID, buf)
+pub fn encode_sync_read(
+    buf: &mut [u8],
+    address: u16,
+    length: u16,
+    ids: &[u8],
+) -> Result<usize, Error> {
+    Instruction::SyncRead {
+        address,
+        length,
+        ids,
+    }
+    .emit(BROADCAST_ID, buf)
 }
 
 /// Sync write `data_len` bytes at `address` to each `(id, data)`; every `data` must have
 /// `data_len` bytes ([`Error::DataLength`] otherwise).
 #[inline]
-pub fn encode_sync_write(buf: &mut [u8], address: u16, data_len: u16, blocks: &[(u8, &[u8])]) -> Result<usize, Error> {
+pub fn encode_sync_write(
+    buf: &mut [u8],
+    address: u16,
+    data_len: u16,
+    blocks: &[(u8, &[u8])],
+) -> Result<usize, Error> {
     let mut w = PacketWriter::start(buf, BROADCAST_ID, code::SYNC_WRITE)?;
     w.push_u16(address)?;
     w.push_u16(data_len)?;
     for &(id, data) in blocks {
         if data.len() != usize::from(data_len) {
-            return Err(Error::DataLength { id, expected: usize::from(data_len), got: data.len() });
+            return Err(Error::DataLength {
+                id,
+                expected: usize::from(data_len),
+                got: data.len(),
+            });
         }
         w.push(id)?;
         w.push_slice(data)?;
@@ -437,7 +496,11 @@ pub fn encode_sync_write(buf: &mut [u8], address: u16, data_len: u16, blocks: &[
 /// Sync write one 4-byte value per servo (goal positions, profile velocities): the daemon's
 /// per-tick packet, without building slices.
 #[inline]
-pub fn encode_sync_write_u32(buf: &mut [u8], address: u16, values: &[(u8, u32)]) -> Result<usize, Error> {
+pub fn encode_sync_write_u32(
+    buf: &mut [u8],
+    address: u16,
+    values: &[(u8, u32)],
+) -> Result<usize, Error> {
     let mut w = PacketWriter::start(buf, BROADCAST_ID, code::SYNC_WRITE)?;
     w.push_u16(address)?;
     w.push_u16(4)?;
@@ -458,7 +521,11 @@ pub fn encode_fast_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Resul
     encode_bulk_read_as(buf, code::FAST_BULK_READ, entries)
 }
 
-fn encode_bulk_read_as(buf: &mut [u8], instruction: u8, entries: &[BulkReadEntry]) -> Result<usize, Error> {
+fn encode_bulk_read_as(
+    buf: &mut [u8],
+    instruction: u8,
+    entries: &[BulkReadEntry],
+) -> Result<usize, Error> {
     let mut w = PacketWriter::start(buf, BROADCAST_ID, instruction)?;
     for e in entries {
         w.push(e.id)?;
@@ -472,7 +539,10 @@ fn encode_bulk_read_as(buf: &mut [u8], instruction: u8, entries: &[BulkReadEntry
 pub fn encode_bulk_write(buf: &mut [u8], entries: &[(u8, u16, &[u8])]) -> Result<usize, Error> {
     let mut w = PacketWriter::start(buf, BROADCAST_ID, code::BULK_WRITE)?;
     for &(id, address, data) in entries {
-        let n = u16::try_from(data.len()).map_err(|_| Error::TooLong { length: data.len(), max: u16::MAX as usize })?;
+        let n = u16::try_from(data.len()).map_err(|_| Error::TooLong {
+            length: data.len(),
+            max: u16::MAX as usize,
+        })?;
         w.push(id)?;
         w.push_u16(address)?;
         w.push_u16(n)?;
@@ -489,7 +559,14 @@ mod tests {
     fn sync_write_checks_each_length() {
         let mut b = [0u8; 64];
         let e = encode_sync_write(&mut b, 116, 4, &[(1, &[0, 0, 0, 0]), (2, &[0, 0])]);
-        assert_eq!(e, Err(Error::DataLength { id: 2, expected: 4, got: 2 }));
+        assert_eq!(
+            e,
+            Err(Error::DataLength {
+                id: 2,
+                expected: 4,
+                got: 2
+            })
+        );
     }
 
     #[test]
@@ -504,10 +581,25 @@ mod tests {
 
     #[test]
     fn malformed_parameters_are_typed_errors() {
-        assert!(matches!(Instruction::parse(code::READ, &[1, 2, 3]), Err(Error::BadParams { .. })));
-        assert!(matches!(Instruction::parse(code::SYNC_WRITE, &[0x74, 0, 4, 0, 1, 2]), Err(Error::BadParams { .. })));
-        assert!(matches!(Instruction::parse(code::BULK_WRITE, &[1, 0x74, 0, 4, 0, 1]), Err(Error::BadParams { .. })));
-        assert!(matches!(Instruction::parse(code::CLEAR, &[1, 0, 0, 0, 0]), Err(Error::BadParams { .. })));
-        assert_eq!(Instruction::parse(0x77, &[]), Err(Error::UnknownInstruction(0x77)));
+        assert!(matches!(
+            Instruction::parse(code::READ, &[1, 2, 3]),
+            Err(Error::BadParams { .. })
+        ));
+        assert!(matches!(
+            Instruction::parse(code::SYNC_WRITE, &[0x74, 0, 4, 0, 1, 2]),
+            Err(Error::BadParams { .. })
+        ));
+        assert!(matches!(
+            Instruction::parse(code::BULK_WRITE, &[1, 0x74, 0, 4, 0, 1]),
+            Err(Error::BadParams { .. })
+        ));
+        assert!(matches!(
+            Instruction::parse(code::CLEAR, &[1, 0, 0, 0, 0]),
+            Err(Error::BadParams { .. })
+        ));
+        assert_eq!(
+            Instruction::parse(0x77, &[]),
+            Err(Error::UnknownInstruction(0x77))
+        );
     }
 }

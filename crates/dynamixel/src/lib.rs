@@ -11,6 +11,17 @@
 //! - [`decoder`]: a streaming, bounded-memory decoder that resynchronises after garbage.
 //! - [`fast_read`]: fast sync/bulk read replies split into per-servo blocks.
 //! - [`table`]: MX-64(2.0) registers and unit conversions.
+//! - [`transport`] (std): [`transport::Bus`] over a serial port, deadlines from the wire time.
+//! - [`sim`] (std): simulated servos in memory ([`sim::SimBus`]) or on a pty ([`sim::PtySim`]).
+//!
+//! The daemon's per-tick write, into a buffer it owns:
+//!
+//! ```
+//! let mut buf = [0u8; 64];
+//! let n = dynamixel::instruction::encode_sync_write_u32(&mut buf, 116, &[(1, 2048), (2, 1024)]).unwrap();
+//! assert_eq!(&buf[..4], &dynamixel::packet::HEADER);
+//! assert_eq!(n, 24);
+//! ```
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod crc;

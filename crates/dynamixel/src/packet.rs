@@ -4,7 +4,7 @@
 //! [`Packet::new_checked`], and its accessors never panic. [`PacketWriter`] emits a packet into a
 //! caller's buffer, stuffing the body as it goes and closing it with LEN and CRC.
 
-use crate::{crc, stuffing::Pattern, Error};
+use crate::{crc, stuffing, Error};
 
 /// The four bytes that open every packet.
 pub const HEADER: [u8; 4] = [0xFF, 0xFF, 0xFD, 0x00];
@@ -39,7 +39,10 @@ impl<T: AsRef<[u8]>> Packet<T> {
     pub fn new_checked(buf: T) -> Result<Self, Error> {
         let b = buf.as_ref();
         if b.len() < PREFIX_LEN {
-            return Err(Error::Truncated { needed: PREFIX_LEN, got: b.len() });
+            return Err(Error::Truncated {
+                needed: PREFIX_LEN,
+                got: b.len(),
+            });
         }
         if b[..4] != HEADER {
             return Err(Error::BadHeader);
@@ -53,7 +56,10 @@ impl<T: AsRef<[u8]>> Packet<T> {
         }
         let total = PREFIX_LEN + usize::from(length);
         if b.len() < total {
-            return Err(Error::Truncated { needed: total, got: b.len() });
+            return Err(Error::Truncated {
+                needed: total,
+                got: b.len(),
+            });
         }
         if b[7] == STATUS_INSTRUCTION && length < 4 {
             return Err(Error::BadLength(length));
@@ -125,13 +131,13 @@ impl<T: AsRef<[u8]>> Packet<T> {
     }
 }
 
-/// Emits one packet into a caller's buffer: header, then the body pushed byte by byte (stuffed
-/// on the fly), then LEN and CRC filled in by [`PacketWriter::finish`]. Never allocates.
+/// Emits one packet into a caller's buffer: header, then the body pushed as plain bytes, then
+/// [`PacketWriter::finish`] stuffs the body in place (only if it holds `FF FF FD`) and fills in
+/// LEN and CRC. Never allocates.
 #[derive(Debug)]
 pub struct PacketWriter<'a> {
     buf: &'a mut [u8],
     pos: usize,
-    pattern: Pattern,
     stuff: bool,
 }
 
@@ -153,25 +159,32 @@ impl<'a> PacketWriter<'a> {
         if !is_valid_id(id) {
             return Err(Error::BadId(id));
         }
-        let head = buf.get_mut(..PREFIX_LEN).ok_or(Error::BufferTooSmall { needed: MIN_PACKET_LEN })?;
+        let head = buf.get_mut(..PREFIX_LEN + 1).ok_or(Error::BufferTooSmall {
+            needed: MIN_PACKET_LEN,
+        })?;
         head[..4].copy_from_slice(&HEADER);
         head[4] = id;
-        let mut w = PacketWriter { buf, pos: PREFIX_LEN, pattern: Pattern::default(), stuff };
-        w.push(instruction)?;
-        Ok(w)
+        head[7] = instruction;
+        Ok(PacketWriter {
+            buf,
+            pos: PREFIX_LEN + 1,
+            stuff,
+        })
     }
 
-    /// Append one body byte (plus a stuffing `FD` when it completes `FF FF FD`).
+    /// Append one body byte.
     #[inline(always)]
     pub fn push(&mut self, b: u8) -> Result<(), Error> {
-        let extra = self.stuff && self.pattern.push(b);
-        let end = self.pos + 1 + usize::from(extra);
+        self.push_slice(&[b])
+    }
+
+    /// Append bytes.
+    #[inline(always)]
+    pub fn push_slice(&mut self, s: &[u8]) -> Result<(), Error> {
+        let end = self.pos + s.len();
         match self.buf.get_mut(self.pos..end) {
             Some(out) => {
-                out[0] = b;
-                if extra {
-                    out[1] = 0xFD;
-                }
+                out.copy_from_slice(s);
                 self.pos = end;
                 Ok(())
             }
@@ -179,14 +192,8 @@ impl<'a> PacketWriter<'a> {
         }
     }
 
-    /// Append bytes.
-    #[inline]
-    pub fn push_slice(&mut self, s: &[u8]) -> Result<(), Error> {
-        s.iter().try_for_each(|&b| self.push(b))
-    }
-
     /// Append a little-endian u16.
-    #[inline]
+    #[inline(always)]
     pub fn push_u16(&mut self, v: u16) -> Result<(), Error> {
         self.push_slice(&v.to_le_bytes())
     }
@@ -197,41 +204,43 @@ impl<'a> PacketWriter<'a> {
         self.buf[5..7].copy_from_slice(&length.to_le_bytes());
     }
 
-    /// Append a raw CRC of everything written so far (the per-block CRCs of fast-read replies).
+    /// Append the CRC of everything written so far (the per-block CRCs of fast-read replies,
+    /// which are never stuffed).
     pub fn push_running_crc(&mut self) -> Result<(), Error> {
         let c = crc::checksum(&self.buf[..self.pos]);
-        let out = self.buf.get_mut(self.pos..self.pos + 2).ok_or(Error::BufferTooSmall { needed: self.pos + 4 })?;
-        out.copy_from_slice(&c.to_le_bytes());
-        self.pos += 2;
-        // A CRC is not payload: stuffing does not look at it.
-        self.pattern = Pattern::default();
-        Ok(())
+        self.push_slice(&c.to_le_bytes())
     }
 
-    /// Bytes written so far.
-    pub fn len(&self) -> usize {
-        self.pos
-    }
-
-    /// True before anything but the prefix was written (never, after `start`).
-    pub fn is_empty(&self) -> bool {
-        self.pos == 0
-    }
-
-    /// Fill in LEN and the CRC; returns the packet's length in bytes.
+    /// Stuff the body, fill in LEN and the CRC; returns the packet's length in bytes.
     #[inline]
     pub fn finish(self) -> Result<usize, Error> {
-        let length = self.pos - PREFIX_LEN + 2;
+        let body_end = if self.stuff {
+            match stuffing::stuff_in_place(&mut self.buf[PREFIX_LEN..], self.pos - PREFIX_LEN) {
+                Ok(n) => PREFIX_LEN + n,
+                Err(Error::BufferTooSmall { needed }) => {
+                    return Err(Error::BufferTooSmall {
+                        needed: PREFIX_LEN + needed + 2,
+                    })
+                }
+                Err(e) => return Err(e),
+            }
+        } else {
+            self.pos
+        };
+        let length = body_end - PREFIX_LEN + 2;
         if length > MAX_LENGTH_FIELD {
-            return Err(Error::TooLong { length: length + PREFIX_LEN, max: MAX_LENGTH_FIELD + PREFIX_LEN });
+            return Err(Error::TooLong {
+                length: length + PREFIX_LEN,
+                max: MAX_LENGTH_FIELD + PREFIX_LEN,
+            });
         }
-        let total = self.pos + 2;
+        let total = body_end + 2;
         if self.buf.len() < total {
             return Err(Error::BufferTooSmall { needed: total });
         }
         self.buf[5..7].copy_from_slice(&(length as u16).to_le_bytes());
-        let c = crc::checksum(&self.buf[..self.pos]);
-        self.buf[self.pos..total].copy_from_slice(&c.to_le_bytes());
+        let c = crc::checksum(&self.buf[..body_end]);
+        self.buf[body_end..total].copy_from_slice(&c.to_le_bytes());
         Ok(total)
     }
 }
@@ -242,10 +251,22 @@ mod tests {
 
     #[test]
     fn view_rejects_bad_input_without_panicking() {
-        assert_eq!(Packet::new_checked(&[0xFFu8, 0xFF][..]).err(), Some(Error::Truncated { needed: 7, got: 2 }));
-        assert_eq!(Packet::new_checked(&[0xFFu8, 0xFF, 0xFD, 0x01, 1, 3, 0][..]).err(), Some(Error::BadHeader));
-        assert_eq!(Packet::new_checked(&[0xFFu8, 0xFF, 0xFD, 0, 0xFD, 3, 0][..]).err(), Some(Error::BadId(0xFD)));
-        assert_eq!(Packet::new_checked(&[0xFFu8, 0xFF, 0xFD, 0, 1, 2, 0, 1, 0][..]).err(), Some(Error::BadLength(2)));
+        assert_eq!(
+            Packet::new_checked(&[0xFFu8, 0xFF][..]).err(),
+            Some(Error::Truncated { needed: 7, got: 2 })
+        );
+        assert_eq!(
+            Packet::new_checked(&[0xFFu8, 0xFF, 0xFD, 0x01, 1, 3, 0][..]).err(),
+            Some(Error::BadHeader)
+        );
+        assert_eq!(
+            Packet::new_checked(&[0xFFu8, 0xFF, 0xFD, 0, 0xFD, 3, 0][..]).err(),
+            Some(Error::BadId(0xFD))
+        );
+        assert_eq!(
+            Packet::new_checked(&[0xFFu8, 0xFF, 0xFD, 0, 1, 2, 0, 1, 0][..]).err(),
+            Some(Error::BadLength(2))
+        );
         assert_eq!(
             Packet::new_checked(&[0xFFu8, 0xFF, 0xFD, 0, 1, 3, 0, 1, 0x19][..]).err(),
             Some(Error::Truncated { needed: 10, got: 9 })
@@ -260,6 +281,9 @@ mod tests {
         let mut b = [0u8; 9];
         let w = PacketWriter::start(&mut b, 1, 1).unwrap();
         assert_eq!(w.finish(), Err(Error::BufferTooSmall { needed: 10 }));
-        assert_eq!(PacketWriter::start(&mut b, 0xFF, 1).err(), Some(Error::BadId(0xFF)));
+        assert_eq!(
+            PacketWriter::start(&mut b, 0xFF, 1).err(),
+            Some(Error::BadId(0xFF))
+        );
     }
 }

@@ -85,11 +85,17 @@ pub struct ErrorField {
 
 impl ErrorField {
     /// No alert, no error.
-    pub const OK: ErrorField = ErrorField { alert: false, error: None };
+    pub const OK: ErrorField = ErrorField {
+        alert: false,
+        error: None,
+    };
 
     /// Decode an ERR byte.
     pub const fn from_byte(b: u8) -> Self {
-        ErrorField { alert: b & 0x80 != 0, error: ErrorNumber::from_number(b & 0x7F) }
+        ErrorField {
+            alert: b & 0x80 != 0,
+            error: ErrorNumber::from_number(b & 0x7F),
+        }
     }
 
     /// Encode as an ERR byte.
@@ -120,7 +126,11 @@ impl<'a> Status<'a> {
             return Err(Error::WrongKind { instruction });
         }
         match body.split_first() {
-            Some((&err, params)) => Ok(Status { id, error: ErrorField::from_byte(err), params }),
+            Some((&err, params)) => Ok(Status {
+                id,
+                error: ErrorField::from_byte(err),
+                params,
+            }),
             None => Err(Error::BadLength(3)),
         }
     }

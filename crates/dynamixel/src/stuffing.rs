@@ -12,14 +12,14 @@ use crate::Error;
 /// The pattern cannot overlap itself (its suffix `FD` is no prefix), so after a match the state
 /// simply restarts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Pattern {
+struct Pattern {
     trailing_ff: u8,
 }
 
 impl Pattern {
     /// Feed one payload byte; true when it completes `FF FF FD` (a stuffing `FD` follows it).
     #[inline(always)]
-    pub fn push(&mut self, b: u8) -> bool {
+    fn push(&mut self, b: u8) -> bool {
         match b {
             0xFF => {
                 self.trailing_ff = if self.trailing_ff == 0 { 1 } else { 2 };
@@ -37,29 +37,40 @@ impl Pattern {
     }
 }
 
-/// Length of `data` once stuffed.
+/// Length of `data` once stuffed (to size a buffer).
 pub fn stuffed_len(data: &[u8]) -> usize {
     let mut p = Pattern::default();
     data.len() + data.iter().filter(|&&b| p.push(b)).count()
 }
 
-/// Stuff `src` into `dst`, returning the stuffed length.
+/// Stuff the first `len` bytes of `buf` in place; returns the stuffed length.
 ///
-/// Fails with [`Error::BufferTooSmall`] when `dst` cannot hold the result.
-pub fn stuff(src: &[u8], dst: &mut [u8]) -> Result<usize, Error> {
-    let mut p = Pattern::default();
-    let mut n = 0;
-    for &b in src {
-        let extra = p.push(b);
-        let need = n + 1 + usize::from(extra);
-        let out = dst.get_mut(n..need).ok_or(Error::BufferTooSmall { needed: need })?;
-        out[0] = b;
-        if extra {
-            out[1] = 0xFD;
-        }
-        n = need;
+/// A match ends at every `FD` preceded by two `FF` of the payload (a match ends in `FD`, so its
+/// bytes never start another), which lets the bytes move backwards in one pass. Payloads
+/// without the pattern cost one scan. Fails when `buf` has no room for the extra bytes.
+pub fn stuff_in_place(buf: &mut [u8], len: usize) -> Result<usize, Error> {
+    let data = &buf[..len];
+    let matches =
+        |i: usize| i >= 2 && data[i] == 0xFD && data[i - 1] == 0xFF && data[i - 2] == 0xFF;
+    let extra = (2..len).filter(|&i| matches(i)).count();
+    if extra == 0 {
+        return Ok(len);
     }
-    Ok(n)
+    let total = len + extra;
+    if buf.len() < total {
+        return Err(Error::BufferTooSmall { needed: total });
+    }
+    let mut w = total;
+    for r in (0..len).rev() {
+        let b = buf[r];
+        if b == 0xFD && r >= 2 && buf[r - 1] == 0xFF && buf[r - 2] == 0xFF {
+            w -= 1;
+            buf[w] = 0xFD;
+        }
+        w -= 1;
+        buf[w] = b;
+    }
+    Ok(total)
 }
 
 /// Remove stuffing in place and return the unstuffed length.
@@ -97,10 +108,17 @@ mod tests {
         (v, m)
     }
 
+    /// Stuff `src` into a fresh buffer.
+    fn stuffed(src: &[u8]) -> ([u8; 128], usize) {
+        let mut out = [0u8; 128];
+        out[..src.len()].copy_from_slice(src);
+        let n = stuff_in_place(&mut out, src.len()).unwrap();
+        (out, n)
+    }
+
     #[test]
     fn straddling_pattern_stuffs() {
-        let mut out = [0u8; 8];
-        let n = stuff(&[0xFF, 0xFF, 0xFF, 0xFD], &mut out).unwrap();
+        let (out, n) = stuffed(&[0xFF, 0xFF, 0xFF, 0xFD]);
         assert_eq!(&out[..n], &[0xFF, 0xFF, 0xFF, 0xFD, 0xFD]);
         let mut b = [0u8; 16];
         b[..5].copy_from_slice(&[0xFF, 0xFF, 0xFF, 0xFD, 0xFD]);
@@ -112,8 +130,7 @@ mod tests {
     fn the_sdk_misread_payload_round_trips() {
         // FF FF FD FF FD FD: one pattern at the start only.
         let src = [0xFF, 0xFF, 0xFD, 0xFF, 0xFD, 0xFD];
-        let mut out = [0u8; 16];
-        let n = stuff(&src, &mut out).unwrap();
+        let (mut out, n) = stuffed(&src);
         assert_eq!(&out[..n], &[0xFF, 0xFF, 0xFD, 0xFD, 0xFF, 0xFD, 0xFD]);
         let m = unstuff_in_place(&mut out[..n]);
         assert_eq!(&out[..m], &src);
@@ -121,19 +138,33 @@ mod tests {
 
     #[test]
     fn too_small_is_an_error() {
-        let mut out = [0u8; 4];
-        assert_eq!(stuff(&[0xFF, 0xFF, 0xFD, 0x00], &mut out), Err(Error::BufferTooSmall { needed: 5 }));
-        assert_eq!(stuff(&[0xFF, 0xFF, 0xFD], &mut out[..3]), Err(Error::BufferTooSmall { needed: 4 }));
+        let mut out = [0xFF, 0xFF, 0xFD, 0x00];
+        assert_eq!(
+            stuff_in_place(&mut out, 4),
+            Err(Error::BufferTooSmall { needed: 5 })
+        );
+        assert_eq!(
+            stuff_in_place(&mut out[..3], 3),
+            Err(Error::BufferTooSmall { needed: 4 })
+        );
     }
 
     proptest! {
         #[test]
         fn round_trip(src in proptest::collection::vec(prop_oneof![Just(0xFFu8), Just(0xFD), Just(0x00), any::<u8>()], 0..64)) {
-            let mut out = [0u8; 128];
-            let n = stuff(&src, &mut out).unwrap();
+            let (mut out, n) = stuffed(&src);
             prop_assert_eq!(n, stuffed_len(&src));
             // No header can appear inside a stuffed payload.
             prop_assert!(!out[..n].windows(4).any(|w| w == [0xFF, 0xFF, 0xFD, 0x00]));
+            // Stuffed bytes are the source with an FD after each FF FF FD, nothing else.
+            let mut expect = Vec::new();
+            for (i, &b) in src.iter().enumerate() {
+                expect.push(b);
+                if i >= 2 && src[i - 2..=i] == [0xFF, 0xFF, 0xFD] {
+                    expect.push(0xFD);
+                }
+            }
+            prop_assert_eq!(&out[..n], &expect[..]);
             let m = unstuff_in_place(&mut out[..n]);
             prop_assert_eq!(&out[..m], &src[..]);
         }

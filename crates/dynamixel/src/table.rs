@@ -84,7 +84,11 @@ impl Register {
         raw[..b.len()].copy_from_slice(b);
         let u = u64::from_le_bytes(raw);
         let bits = 8 * u32::from(self.size);
-        Some(if self.signed && u >> (bits - 1) & 1 == 1 { (u as i64) - (1i64 << bits) } else { u as i64 })
+        Some(if self.signed && u >> (bits - 1) & 1 == 1 {
+            (u as i64) - (1i64 << bits)
+        } else {
+            u as i64
+        })
     }
 
     /// Encode `v` into this register's bytes (the low `size` bytes of the returned array).
@@ -98,9 +102,30 @@ impl Register {
     }
 }
 
-const fn reg(name: &'static str, address: u16, size: u8, access: Access, signed: bool, range: Range, default: i64) -> Register {
-    let area = if address < RAM_START { Area::Eeprom } else { Area::Ram };
-    Register { name, address, size, area, access, signed, range, default }
+const fn reg(
+    name: &'static str,
+    address: u16,
+    size: u8,
+    access: Access,
+    signed: bool,
+    range: Range,
+    default: i64,
+) -> Register {
+    let area = if address < RAM_START {
+        Area::Eeprom
+    } else {
+        Area::Ram
+    };
+    Register {
+        name,
+        address,
+        size,
+        area,
+        access,
+        signed,
+        range,
+        default,
+    }
 }
 
 use Access::{Read as R, ReadWrite as RW};
@@ -112,45 +137,86 @@ pub mod mx64 {
     /// Model number (311).
     pub const MODEL_NUMBER: Register = reg("Model Number", 0, 2, R, false, Span(0, 65535), 311);
     /// Model information.
-    pub const MODEL_INFORMATION: Register = reg("Model Information", 2, 4, R, false, Span(0, u32::MAX as i64), 0);
+    pub const MODEL_INFORMATION: Register = reg(
+        "Model Information",
+        2,
+        4,
+        R,
+        false,
+        Span(0, u32::MAX as i64),
+        0,
+    );
     /// Firmware version.
-    pub const FIRMWARE_VERSION: Register = reg("Firmware Version", 6, 1, R, false, Span(0, 255), 0x29);
+    pub const FIRMWARE_VERSION: Register =
+        reg("Firmware Version", 6, 1, R, false, Span(0, 255), 0x29);
     /// ID.
     pub const ID: Register = reg("ID", 7, 1, RW, false, Span(0, 252), 1);
     /// Baud rate index (0=9600, 1=57600, 2=115200, 3=1M, 4=2M, 5=3M, 6=4M, 7=4.5M).
     pub const BAUD_RATE: Register = reg("Baud Rate", 8, 1, RW, false, Span(0, 7), 1);
     /// Return delay, 2 us units.
-    pub const RETURN_DELAY_TIME: Register = reg("Return Delay Time", 9, 1, RW, false, Span(0, 254), 250);
+    pub const RETURN_DELAY_TIME: Register =
+        reg("Return Delay Time", 9, 1, RW, false, Span(0, 254), 250);
     /// Drive mode (bit 0 reverse, bit 2 time-based profile).
     pub const DRIVE_MODE: Register = reg("Drive Mode", 10, 1, RW, false, Span(0, 5), 0);
     /// Operating mode.
-    pub const OPERATING_MODE: Register = reg("Operating Mode", 11, 1, RW, false, Range::OneOf(&[0, 1, 3, 4, 5, 16]), 3);
+    pub const OPERATING_MODE: Register = reg(
+        "Operating Mode",
+        11,
+        1,
+        RW,
+        false,
+        Range::OneOf(&[0, 1, 3, 4, 5, 16]),
+        3,
+    );
     /// Secondary (shadow) ID, 255 = off.
     pub const SECONDARY_ID: Register = reg("Secondary ID", 12, 1, RW, false, Span(0, 255), 255);
     /// Protocol type.
     pub const PROTOCOL_TYPE: Register = reg("Protocol Type", 13, 1, RW, false, Span(1, 2), 2);
     /// Homing offset, ticks.
-    pub const HOMING_OFFSET: Register = reg("Homing Offset", 20, 4, RW, true, Span(-1_044_479, 1_044_479), 0);
+    pub const HOMING_OFFSET: Register = reg(
+        "Homing Offset",
+        20,
+        4,
+        RW,
+        true,
+        Span(-1_044_479, 1_044_479),
+        0,
+    );
     /// Moving threshold, 0.229 rpm.
-    pub const MOVING_THRESHOLD: Register = reg("Moving Threshold", 24, 4, RW, false, Span(0, 1023), 10);
+    pub const MOVING_THRESHOLD: Register =
+        reg("Moving Threshold", 24, 4, RW, false, Span(0, 1023), 10);
     /// Temperature limit, C.
-    pub const TEMPERATURE_LIMIT: Register = reg("Temperature Limit", 31, 1, RW, false, Span(0, 100), 80);
+    pub const TEMPERATURE_LIMIT: Register =
+        reg("Temperature Limit", 31, 1, RW, false, Span(0, 100), 80);
     /// Max voltage limit, 0.1 V.
-    pub const MAX_VOLTAGE_LIMIT: Register = reg("Max Voltage Limit", 32, 2, RW, false, Span(95, 160), 160);
+    pub const MAX_VOLTAGE_LIMIT: Register =
+        reg("Max Voltage Limit", 32, 2, RW, false, Span(95, 160), 160);
     /// Min voltage limit, 0.1 V.
-    pub const MIN_VOLTAGE_LIMIT: Register = reg("Min Voltage Limit", 34, 2, RW, false, Span(95, 160), 95);
+    pub const MIN_VOLTAGE_LIMIT: Register =
+        reg("Min Voltage Limit", 34, 2, RW, false, Span(95, 160), 95);
     /// PWM limit (885 = 100 %).
     pub const PWM_LIMIT: Register = reg("PWM Limit", 36, 2, RW, false, Span(0, 885), 885);
     /// Current limit, 3.36 mA.
     pub const CURRENT_LIMIT: Register = reg("Current Limit", 38, 2, RW, false, Span(0, 1941), 1941);
     /// Acceleration limit, 214.577 rev/min^2.
-    pub const ACCELERATION_LIMIT: Register = reg("Acceleration Limit", 40, 4, RW, false, Span(0, 32767), 32767);
+    pub const ACCELERATION_LIMIT: Register = reg(
+        "Acceleration Limit",
+        40,
+        4,
+        RW,
+        false,
+        Span(0, 32767),
+        32767,
+    );
     /// Velocity limit, 0.229 rpm.
-    pub const VELOCITY_LIMIT: Register = reg("Velocity Limit", 44, 4, RW, false, Span(0, 1023), 435);
+    pub const VELOCITY_LIMIT: Register =
+        reg("Velocity Limit", 44, 4, RW, false, Span(0, 1023), 435);
     /// Max position limit, ticks.
-    pub const MAX_POSITION_LIMIT: Register = reg("Max Position Limit", 48, 4, RW, false, Span(0, 4095), 4095);
+    pub const MAX_POSITION_LIMIT: Register =
+        reg("Max Position Limit", 48, 4, RW, false, Span(0, 4095), 4095);
     /// Min position limit, ticks.
-    pub const MIN_POSITION_LIMIT: Register = reg("Min Position Limit", 52, 4, RW, false, Span(0, 4095), 0);
+    pub const MIN_POSITION_LIMIT: Register =
+        reg("Min Position Limit", 52, 4, RW, false, Span(0, 4095), 0);
     /// Which hardware errors turn torque off.
     pub const SHUTDOWN: Register = reg("Shutdown", 63, 1, RW, false, Span(0, 255), 0x34);
     /// Torque enable.
@@ -158,39 +224,61 @@ pub mod mx64 {
     /// LED.
     pub const LED: Register = reg("LED", 65, 1, RW, false, Span(0, 1), 0);
     /// Status return level (0 ping only, 1 ping + read, 2 all).
-    pub const STATUS_RETURN_LEVEL: Register = reg("Status Return Level", 68, 1, RW, false, Span(0, 2), 2);
+    pub const STATUS_RETURN_LEVEL: Register =
+        reg("Status Return Level", 68, 1, RW, false, Span(0, 2), 2);
     /// A reg write waits for action.
-    pub const REGISTERED_INSTRUCTION: Register = reg("Registered Instruction", 69, 1, R, false, Span(0, 1), 0);
+    pub const REGISTERED_INSTRUCTION: Register =
+        reg("Registered Instruction", 69, 1, R, false, Span(0, 1), 0);
     /// Hardware error bits ([`HardwareError`]).
-    pub const HARDWARE_ERROR_STATUS: Register = reg("Hardware Error Status", 70, 1, R, false, Span(0, 255), 0);
+    pub const HARDWARE_ERROR_STATUS: Register =
+        reg("Hardware Error Status", 70, 1, R, false, Span(0, 255), 0);
     /// Velocity I gain.
-    pub const VELOCITY_I_GAIN: Register = reg("Velocity I Gain", 76, 2, RW, false, Span(0, 16383), 1920);
+    pub const VELOCITY_I_GAIN: Register =
+        reg("Velocity I Gain", 76, 2, RW, false, Span(0, 16383), 1920);
     /// Velocity P gain.
-    pub const VELOCITY_P_GAIN: Register = reg("Velocity P Gain", 78, 2, RW, false, Span(0, 16383), 100);
+    pub const VELOCITY_P_GAIN: Register =
+        reg("Velocity P Gain", 78, 2, RW, false, Span(0, 16383), 100);
     /// Position D gain.
-    pub const POSITION_D_GAIN: Register = reg("Position D Gain", 80, 2, RW, false, Span(0, 16383), 0);
+    pub const POSITION_D_GAIN: Register =
+        reg("Position D Gain", 80, 2, RW, false, Span(0, 16383), 0);
     /// Position I gain.
-    pub const POSITION_I_GAIN: Register = reg("Position I Gain", 82, 2, RW, false, Span(0, 16383), 0);
+    pub const POSITION_I_GAIN: Register =
+        reg("Position I Gain", 82, 2, RW, false, Span(0, 16383), 0);
     /// Position P gain.
-    pub const POSITION_P_GAIN: Register = reg("Position P Gain", 84, 2, RW, false, Span(0, 16383), 850);
+    pub const POSITION_P_GAIN: Register =
+        reg("Position P Gain", 84, 2, RW, false, Span(0, 16383), 850);
     /// Feedforward 2nd gain.
-    pub const FEEDFORWARD_2ND_GAIN: Register = reg("Feedforward 2nd Gain", 88, 2, RW, false, Span(0, 16383), 0);
+    pub const FEEDFORWARD_2ND_GAIN: Register =
+        reg("Feedforward 2nd Gain", 88, 2, RW, false, Span(0, 16383), 0);
     /// Feedforward 1st gain.
-    pub const FEEDFORWARD_1ST_GAIN: Register = reg("Feedforward 1st Gain", 90, 2, RW, false, Span(0, 16383), 0);
+    pub const FEEDFORWARD_1ST_GAIN: Register =
+        reg("Feedforward 1st Gain", 90, 2, RW, false, Span(0, 16383), 0);
     /// Bus watchdog, 20 ms units (0 off; reads 255 after it expired).
     pub const BUS_WATCHDOG: Register = reg("Bus Watchdog", 98, 1, RW, false, Span(0, 127), 0);
     /// Goal PWM.
     pub const GOAL_PWM: Register = reg("Goal PWM", 100, 2, RW, true, Span(-885, 885), 885);
     /// Goal current, 3.36 mA.
-    pub const GOAL_CURRENT: Register = reg("Goal Current", 102, 2, RW, true, Span(-1941, 1941), 1941);
+    pub const GOAL_CURRENT: Register =
+        reg("Goal Current", 102, 2, RW, true, Span(-1941, 1941), 1941);
     /// Goal velocity, 0.229 rpm.
-    pub const GOAL_VELOCITY: Register = reg("Goal Velocity", 104, 4, RW, true, Span(-1023, 1023), 0);
+    pub const GOAL_VELOCITY: Register =
+        reg("Goal Velocity", 104, 4, RW, true, Span(-1023, 1023), 0);
     /// Profile acceleration, 214.577 rev/min^2 (ms when time-based).
-    pub const PROFILE_ACCELERATION: Register = reg("Profile Acceleration", 108, 4, RW, false, Span(0, 32767), 0);
+    pub const PROFILE_ACCELERATION: Register =
+        reg("Profile Acceleration", 108, 4, RW, false, Span(0, 32767), 0);
     /// Profile velocity, 0.229 rpm (ms when time-based); 0 = no profile.
-    pub const PROFILE_VELOCITY: Register = reg("Profile Velocity", 112, 4, RW, false, Span(0, 32767), 0);
+    pub const PROFILE_VELOCITY: Register =
+        reg("Profile Velocity", 112, 4, RW, false, Span(0, 32767), 0);
     /// Goal position, ticks.
-    pub const GOAL_POSITION: Register = reg("Goal Position", 116, 4, RW, true, Span(-1_048_575, 1_048_575), 0);
+    pub const GOAL_POSITION: Register = reg(
+        "Goal Position",
+        116,
+        4,
+        RW,
+        true,
+        Span(-1_048_575, 1_048_575),
+        0,
+    );
     /// Realtime tick, ms, wraps at 32767.
     pub const REALTIME_TICK: Register = reg("Realtime Tick", 120, 2, R, false, Span(0, 32767), 0);
     /// 1 while moving.
@@ -200,32 +288,117 @@ pub mod mx64 {
     /// Present PWM.
     pub const PRESENT_PWM: Register = reg("Present PWM", 124, 2, R, true, Span(-885, 885), 0);
     /// Present current, 3.36 mA.
-    pub const PRESENT_CURRENT: Register = reg("Present Current", 126, 2, R, true, Span(-32768, 32767), 0);
+    pub const PRESENT_CURRENT: Register =
+        reg("Present Current", 126, 2, R, true, Span(-32768, 32767), 0);
     /// Present velocity, 0.229 rpm.
-    pub const PRESENT_VELOCITY: Register = reg("Present Velocity", 128, 4, R, true, Span(i32::MIN as i64, i32::MAX as i64), 0);
+    pub const PRESENT_VELOCITY: Register = reg(
+        "Present Velocity",
+        128,
+        4,
+        R,
+        true,
+        Span(i32::MIN as i64, i32::MAX as i64),
+        0,
+    );
     /// Present position, ticks.
-    pub const PRESENT_POSITION: Register = reg("Present Position", 132, 4, R, true, Span(i32::MIN as i64, i32::MAX as i64), 0);
+    pub const PRESENT_POSITION: Register = reg(
+        "Present Position",
+        132,
+        4,
+        R,
+        true,
+        Span(i32::MIN as i64, i32::MAX as i64),
+        0,
+    );
     /// The profile's velocity now, 0.229 rpm.
-    pub const VELOCITY_TRAJECTORY: Register = reg("Velocity Trajectory", 136, 4, R, true, Span(i32::MIN as i64, i32::MAX as i64), 0);
+    pub const VELOCITY_TRAJECTORY: Register = reg(
+        "Velocity Trajectory",
+        136,
+        4,
+        R,
+        true,
+        Span(i32::MIN as i64, i32::MAX as i64),
+        0,
+    );
     /// The profile's position now, ticks.
-    pub const POSITION_TRAJECTORY: Register = reg("Position Trajectory", 140, 4, R, true, Span(i32::MIN as i64, i32::MAX as i64), 0);
+    pub const POSITION_TRAJECTORY: Register = reg(
+        "Position Trajectory",
+        140,
+        4,
+        R,
+        true,
+        Span(i32::MIN as i64, i32::MAX as i64),
+        0,
+    );
     /// Input voltage, 0.1 V.
-    pub const PRESENT_INPUT_VOLTAGE: Register = reg("Present Input Voltage", 144, 2, R, false, Span(0, 65535), 120);
+    pub const PRESENT_INPUT_VOLTAGE: Register = reg(
+        "Present Input Voltage",
+        144,
+        2,
+        R,
+        false,
+        Span(0, 65535),
+        120,
+    );
     /// Temperature, C.
-    pub const PRESENT_TEMPERATURE: Register = reg("Present Temperature", 146, 1, R, false, Span(0, 255), 30);
+    pub const PRESENT_TEMPERATURE: Register =
+        reg("Present Temperature", 146, 1, R, false, Span(0, 255), 30);
 
     /// Every named register, by address. Indirect addresses and data (168-251, 578-661) are
     /// plain read-write bytes; see [`is_indirect`].
     pub const ALL: &[Register] = &[
-        MODEL_NUMBER, MODEL_INFORMATION, FIRMWARE_VERSION, ID, BAUD_RATE, RETURN_DELAY_TIME, DRIVE_MODE,
-        OPERATING_MODE, SECONDARY_ID, PROTOCOL_TYPE, HOMING_OFFSET, MOVING_THRESHOLD, TEMPERATURE_LIMIT,
-        MAX_VOLTAGE_LIMIT, MIN_VOLTAGE_LIMIT, PWM_LIMIT, CURRENT_LIMIT, ACCELERATION_LIMIT, VELOCITY_LIMIT,
-        MAX_POSITION_LIMIT, MIN_POSITION_LIMIT, SHUTDOWN, TORQUE_ENABLE, LED, STATUS_RETURN_LEVEL,
-        REGISTERED_INSTRUCTION, HARDWARE_ERROR_STATUS, VELOCITY_I_GAIN, VELOCITY_P_GAIN, POSITION_D_GAIN,
-        POSITION_I_GAIN, POSITION_P_GAIN, FEEDFORWARD_2ND_GAIN, FEEDFORWARD_1ST_GAIN, BUS_WATCHDOG, GOAL_PWM,
-        GOAL_CURRENT, GOAL_VELOCITY, PROFILE_ACCELERATION, PROFILE_VELOCITY, GOAL_POSITION, REALTIME_TICK,
-        MOVING, MOVING_STATUS, PRESENT_PWM, PRESENT_CURRENT, PRESENT_VELOCITY, PRESENT_POSITION,
-        VELOCITY_TRAJECTORY, POSITION_TRAJECTORY, PRESENT_INPUT_VOLTAGE, PRESENT_TEMPERATURE,
+        MODEL_NUMBER,
+        MODEL_INFORMATION,
+        FIRMWARE_VERSION,
+        ID,
+        BAUD_RATE,
+        RETURN_DELAY_TIME,
+        DRIVE_MODE,
+        OPERATING_MODE,
+        SECONDARY_ID,
+        PROTOCOL_TYPE,
+        HOMING_OFFSET,
+        MOVING_THRESHOLD,
+        TEMPERATURE_LIMIT,
+        MAX_VOLTAGE_LIMIT,
+        MIN_VOLTAGE_LIMIT,
+        PWM_LIMIT,
+        CURRENT_LIMIT,
+        ACCELERATION_LIMIT,
+        VELOCITY_LIMIT,
+        MAX_POSITION_LIMIT,
+        MIN_POSITION_LIMIT,
+        SHUTDOWN,
+        TORQUE_ENABLE,
+        LED,
+        STATUS_RETURN_LEVEL,
+        REGISTERED_INSTRUCTION,
+        HARDWARE_ERROR_STATUS,
+        VELOCITY_I_GAIN,
+        VELOCITY_P_GAIN,
+        POSITION_D_GAIN,
+        POSITION_I_GAIN,
+        POSITION_P_GAIN,
+        FEEDFORWARD_2ND_GAIN,
+        FEEDFORWARD_1ST_GAIN,
+        BUS_WATCHDOG,
+        GOAL_PWM,
+        GOAL_CURRENT,
+        GOAL_VELOCITY,
+        PROFILE_ACCELERATION,
+        PROFILE_VELOCITY,
+        GOAL_POSITION,
+        REALTIME_TICK,
+        MOVING,
+        MOVING_STATUS,
+        PRESENT_PWM,
+        PRESENT_CURRENT,
+        PRESENT_VELOCITY,
+        PRESENT_POSITION,
+        VELOCITY_TRAJECTORY,
+        POSITION_TRAJECTORY,
+        PRESENT_INPUT_VOLTAGE,
+        PRESENT_TEMPERATURE,
     ];
 
     /// The register that holds byte `address`, if any.
@@ -235,8 +408,16 @@ pub mod mx64 {
 
     /// The register whose name matches `name` (case-insensitive, spaces or underscores).
     pub fn by_name(name: &str) -> Option<&'static Register> {
-        let norm = |c: char| if c == '_' || c == '-' { ' ' } else { c.to_ascii_lowercase() };
-        ALL.iter().find(|r| r.name.len() == name.len() && r.name.chars().map(norm).eq(name.chars().map(norm)))
+        let norm = |c: char| {
+            if c == '_' || c == '-' {
+                ' '
+            } else {
+                c.to_ascii_lowercase()
+            }
+        };
+        ALL.iter().find(|r| {
+            r.name.len() == name.len() && r.name.chars().map(norm).eq(name.chars().map(norm))
+        })
     }
 
     /// True for the indirect address and data areas (plain read-write bytes).
@@ -260,7 +441,11 @@ pub struct UnitError {
 
 impl fmt::Display for UnitError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} {} is outside {}..={}", self.quantity, self.value, self.min, self.max)
+        write!(
+            f,
+            "{} {} is outside {}..={}",
+            self.quantity, self.value, self.min, self.max
+        )
     }
 }
 
@@ -278,15 +463,31 @@ pub const AMPERE_PER_CURRENT_UNIT: f64 = 0.00336;
 /// Volts per voltage unit.
 pub const VOLT_PER_VOLTAGE_UNIT: f64 = 0.1;
 
-fn to_raw(quantity: &'static str, value: f64, per_unit: f64, offset: f64, min: i64, max: i64) -> Result<i64, UnitError> {
+fn to_raw(
+    quantity: &'static str,
+    value: f64,
+    per_unit: f64,
+    offset: f64,
+    min: i64,
+    max: i64,
+) -> Result<i64, UnitError> {
     let x = value / per_unit + offset;
     let (lo, hi) = (min as f64, max as f64);
-    let err = UnitError { quantity, value, min: (lo - offset) * per_unit, max: (hi - offset) * per_unit };
+    let err = UnitError {
+        quantity,
+        value,
+        min: (lo - offset) * per_unit,
+        max: (hi - offset) * per_unit,
+    };
     if !x.is_finite() {
         return Err(err);
     }
     // Round half away from zero without libm.
-    let r = if x >= 0.0 { (x + 0.5) as i64 } else { -((-x + 0.5) as i64) };
+    let r = if x >= 0.0 {
+        (x + 0.5) as i64
+    } else {
+        -((-x + 0.5) as i64)
+    };
     if r < min || r > max {
         return Err(err);
     }
@@ -301,7 +502,15 @@ pub fn ticks_to_rad(ticks: i32) -> f64 {
 /// Radians to the nearest tick (2048 = 0 rad), within the goal position register's range.
 pub fn rad_to_ticks(rad: f64) -> Result<i32, UnitError> {
     let (lo, hi) = (-1_048_575, 1_048_575);
-    to_raw("angle (rad)", rad, RAD_PER_TICK, f64::from(CENTER_TICK), lo, hi).map(|t| t as i32)
+    to_raw(
+        "angle (rad)",
+        rad,
+        RAD_PER_TICK,
+        f64::from(CENTER_TICK),
+        lo,
+        hi,
+    )
+    .map(|t| t as i32)
 }
 
 /// Velocity units (0.229 rpm) to rad/s.
@@ -311,7 +520,15 @@ pub fn velocity_to_rad_s(raw: i32) -> f64 {
 
 /// rad/s to velocity units (0.229 rpm), within 0..=32767 in magnitude (the profile velocity range).
 pub fn rad_s_to_velocity(rad_s: f64) -> Result<i32, UnitError> {
-    to_raw("velocity (rad/s)", rad_s, RAD_S_PER_VELOCITY_UNIT, 0.0, -32767, 32767).map(|v| v as i32)
+    to_raw(
+        "velocity (rad/s)",
+        rad_s,
+        RAD_S_PER_VELOCITY_UNIT,
+        0.0,
+        -32767,
+        32767,
+    )
+    .map(|v| v as i32)
 }
 
 /// Profile acceleration units (214.577 rev/min^2) to rad/s^2.
@@ -321,7 +538,15 @@ pub fn acceleration_to_rad_s2(raw: u32) -> f64 {
 
 /// rad/s^2 to profile acceleration units, within 0..=32767.
 pub fn rad_s2_to_acceleration(rad_s2: f64) -> Result<u32, UnitError> {
-    to_raw("acceleration (rad/s^2)", rad_s2, RAD_S2_PER_ACCELERATION_UNIT, 0.0, 0, 32767).map(|v| v as u32)
+    to_raw(
+        "acceleration (rad/s^2)",
+        rad_s2,
+        RAD_S2_PER_ACCELERATION_UNIT,
+        0.0,
+        0,
+        32767,
+    )
+    .map(|v| v as u32)
 }
 
 /// Current units (3.36 mA) to amperes.
@@ -394,7 +619,10 @@ impl HardwareError {
 
     /// Names of the set bits.
     pub fn names(self) -> impl Iterator<Item = &'static str> {
-        Self::NAMES.into_iter().filter(move |(b, _)| self.0 & b != 0).map(|(_, n)| n)
+        Self::NAMES
+            .into_iter()
+            .filter(move |(b, _)| self.0 & b != 0)
+            .map(|(_, n)| n)
     }
 }
 
@@ -425,18 +653,31 @@ mod tests {
     #[test]
     fn registers_are_sorted_disjoint_and_inside_the_table() {
         for w in mx64::ALL.windows(2) {
-            assert!(w[0].end() <= w[1].address, "{} overlaps {}", w[0].name, w[1].name);
+            assert!(
+                w[0].end() <= w[1].address,
+                "{} overlaps {}",
+                w[0].name,
+                w[1].name
+            );
         }
         assert!(mx64::ALL.iter().all(|r| usize::from(r.end()) <= TABLE_LEN));
-        assert!(mx64::ALL.iter().all(|r| r.range.contains(r.default) || r.access == Access::Read));
-        assert_eq!(mx64::register_at(118).map(|r| r.name), Some("Goal Position"));
+        assert!(mx64::ALL
+            .iter()
+            .all(|r| r.range.contains(r.default) || r.access == Access::Read));
+        assert_eq!(
+            mx64::register_at(118).map(|r| r.name),
+            Some("Goal Position")
+        );
         assert_eq!(mx64::by_name("goal_position"), Some(&mx64::GOAL_POSITION));
     }
 
     #[test]
     fn signed_decode() {
         assert_eq!(mx64::PRESENT_CURRENT.decode(&[0xFF, 0xFF]), Some(-1));
-        assert_eq!(mx64::PRESENT_VELOCITY.decode(&[0xFF, 0xFD, 0xFF, 0xFF]), Some(-513));
+        assert_eq!(
+            mx64::PRESENT_VELOCITY.decode(&[0xFF, 0xFD, 0xFF, 0xFF]),
+            Some(-513)
+        );
         assert_eq!(mx64::GOAL_POSITION.decode(&[0x00, 0x08, 0, 0]), Some(2048));
         assert_eq!(mx64::MODEL_NUMBER.decode(&[0x37]), None);
     }

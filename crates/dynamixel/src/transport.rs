@@ -146,7 +146,11 @@ pub struct Bus {
 
 impl std::fmt::Debug for Bus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Bus").field("path", &self.path).field("baud", &self.baud).field("timing", &self.timing).finish()
+        f.debug_struct("Bus")
+            .field("path", &self.path)
+            .field("baud", &self.baud)
+            .field("timing", &self.timing)
+            .finish()
     }
 }
 
@@ -154,17 +158,26 @@ fn open_port(path: &Path, baud: u32) -> Result<TTYPort, BusError> {
     serialport::new(path.to_string_lossy(), baud)
         .timeout(Duration::from_millis(10))
         .open_native()
-        .map_err(|source| BusError::Open { path: path.to_owned(), source })
+        .map_err(|source| BusError::Open {
+            path: path.to_owned(),
+            source,
+        })
 }
 
 impl Bus {
-    /// Open `path` at `baud` with the default [`Timing`]; warns when the adapter's FTDI latency
-    /// timer is above 1 ms.
+    /// Open `path` at `baud` with the default [`Timing`], its USB allowance raised to the
+    /// adapter's FTDI latency timer + 1 ms when that is longer (a warning says so above 1 ms).
     pub fn open(path: impl AsRef<Path>, baud: u32) -> Result<Self, BusError> {
-        Self::open_with(path, baud, Timing::default())
+        let mut timing = Timing::default();
+        if let Ok(Some(ms)) = latency_timer(path.as_ref()) {
+            timing.usb_allowance = timing
+                .usb_allowance
+                .max(Duration::from_millis(u64::from(ms) + 1));
+        }
+        Self::open_with(path, baud, timing)
     }
 
-    /// Open with explicit timing.
+    /// Open with explicit timing (warns when the FTDI latency timer is above 1 ms).
     pub fn open_with(path: impl AsRef<Path>, baud: u32, timing: Timing) -> Result<Self, BusError> {
         let path = path.as_ref().to_owned();
         let port = open_port(&path, baud)?;
@@ -177,7 +190,15 @@ impl Bus {
                 );
             }
         }
-        Ok(Bus { port: Some(port), path, baud, timing, tx: [0; BUF_LEN], rx: [0; 256], decoder: Box::new(Decoder::new()) })
+        Ok(Bus {
+            port: Some(port),
+            path,
+            baud,
+            timing,
+            tx: [0; BUF_LEN],
+            rx: [0; 256],
+            decoder: Box::new(Decoder::new()),
+        })
     }
 
     /// Open the same path again after [`BusError::Disconnected`].
@@ -219,42 +240,84 @@ impl Bus {
 
     fn disconnected(&mut self, source: io::Error) -> BusError {
         self.port = None;
-        BusError::Disconnected { path: self.path.clone(), source }
+        BusError::Disconnected {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     fn not_connected(&mut self) -> BusError {
-        self.disconnected(io::Error::new(io::ErrorKind::NotConnected, "port closed after an earlier error"))
+        self.disconnected(io::Error::new(
+            io::ErrorKind::NotConnected,
+            "port closed after an earlier error",
+        ))
     }
 
-    /// Discard stale input, then send `tx[..n]`.
+    /// Discard stale input, then send `tx[..n]` (before a reply is awaited).
     fn send(&mut self, n: usize) -> Result<(), BusError> {
         self.decoder.reset();
-        let Some(port) = self.port.as_mut() else { return Err(self.not_connected()) };
+        let Some(port) = self.port.as_mut() else {
+            return Err(self.not_connected());
+        };
         // A failed discard is harmless (stale bytes are rejected by the decoder) except when
         // the port is gone, which the write reports.
         let _ = port.clear(ClearBuffer::Input);
-        let r = port.write_all(&self.tx[..n]).and_then(|_| port.flush());
+        self.send_only(n)
+    }
+
+    /// Send `tx[..n]` without discarding input: for packets no servo answers (sync write),
+    /// saving the control loop a system call; the next [`Bus::send`] discards what came in.
+    fn send_only(&mut self, n: usize) -> Result<(), BusError> {
+        let Some(port) = self.port.as_mut() else {
+            return Err(self.not_connected());
+        };
+        // No tcdrain: it would block for the wire time (longer through some USB drivers); the
+        // deadline already counts the request's wire time.
+        let r = port.write_all(&self.tx[..n]);
         r.map_err(|e| self.disconnected(e))
     }
 
     /// Read until `on_frame` says done or `deadline` passes; returns whether it said done and
     /// the last decoding error seen.
-    fn receive(&mut self, deadline: Instant, mut on_frame: impl FnMut(&Frame<'_>) -> bool) -> Result<(bool, Option<crate::Error>), BusError> {
+    fn receive(
+        &mut self,
+        deadline: Instant,
+        mut on_frame: impl FnMut(&Frame<'_>) -> bool,
+    ) -> Result<(bool, Option<crate::Error>), BusError> {
         let mut last_err = None;
+        // Frames already buffered by the decoder (several replies in one read) come first.
+        let mut none: &[u8] = &[];
+        while let Some(r) = self.decoder.decode(&mut none) {
+            match r {
+                Ok(f) if f.is_status() && on_frame(&f) => return Ok((true, last_err)),
+                Ok(_) => {}
+                Err(e) => last_err = Some(e),
+            }
+        }
         loop {
             let now = Instant::now();
             if now >= deadline {
                 return Ok((false, last_err));
             }
-            let Some(port) = self.port.as_mut() else { return Err(self.not_connected()) };
+            let Some(port) = self.port.as_mut() else {
+                return Err(self.not_connected());
+            };
             if let Err(e) = port.set_timeout(deadline - now) {
                 let e = io::Error::other(e);
                 return Err(self.disconnected(e));
             }
             let n = match port.read(&mut self.rx) {
-                Ok(0) => return Err(self.disconnected(io::Error::new(io::ErrorKind::UnexpectedEof, "port closed"))),
+                Ok(0) => {
+                    return Err(self
+                        .disconnected(io::Error::new(io::ErrorKind::UnexpectedEof, "port closed")))
+                }
                 Ok(n) => n,
-                Err(e) if e.kind() == io::ErrorKind::TimedOut || e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e)
+                    if e.kind() == io::ErrorKind::TimedOut
+                        || e.kind() == io::ErrorKind::Interrupted =>
+                {
+                    continue
+                }
                 Err(e) => return Err(self.disconnected(e)),
             };
             let mut input = &self.rx[..n];
@@ -275,7 +338,13 @@ impl Bus {
     }
 
     /// One request, one reply from `id` with `params` parameter bytes (`None`: any length).
-    fn transfer(&mut self, id: u8, n: usize, params: Option<usize>, out: &mut [u8]) -> Result<(Ack, usize), BusError> {
+    fn transfer(
+        &mut self,
+        id: u8,
+        n: usize,
+        params: Option<usize>,
+        out: &mut [u8],
+    ) -> Result<(Ack, usize), BusError> {
         self.send(n)?;
         let wait = self.deadline(n, 1, STATUS_OVERHEAD + params.unwrap_or(3));
         let deadline = Instant::now() + wait;
@@ -287,47 +356,83 @@ impl Bus {
             }
             result = Some(match (s.error.error, params) {
                 (Some(e), _) => Err(ReplyError::Refused(e)),
-                (None, Some(len)) if s.params.len() != len => Err(ReplyError::Length { expected: len, got: s.params.len() }),
+                (None, Some(len)) if s.params.len() != len => Err(ReplyError::Length {
+                    expected: len,
+                    got: s.params.len(),
+                }),
                 (None, _) => {
                     let k = s.params.len().min(out.len());
                     out[..k].copy_from_slice(&s.params[..k]);
-                    Ok((Ack { alert: s.error.alert }, k))
+                    Ok((
+                        Ack {
+                            alert: s.error.alert,
+                        },
+                        k,
+                    ))
                 }
             });
             true
         })?;
         match (done, result, err) {
             (true, Some(r), _) => r.map_err(|error| BusError::Reply { id, error }),
-            (_, _, Some(e)) => Err(BusError::Reply { id, error: ReplyError::Corrupt(e) }),
-            _ => Err(BusError::Reply { id, error: ReplyError::Timeout(wait) }),
+            (_, _, Some(e)) => Err(BusError::Reply {
+                id,
+                error: ReplyError::Corrupt(e),
+            }),
+            _ => Err(BusError::Reply {
+                id,
+                error: ReplyError::Timeout(wait),
+            }),
         }
     }
 
-    /// Ping `id`: model number and firmware.
+    /// Ping `id`: model number and firmware (for the broadcast ID use [`Bus::scan`]).
     pub fn ping(&mut self, id: u8) -> Result<PingReply, BusError> {
         let n = instruction::encode_ping(&mut self.tx, id)?;
         let mut p = [0u8; 3];
         let (ack, _) = self.transfer(id, n, Some(3), &mut p)?;
-        Ok(PingReply { id, model: u16::from_le_bytes([p[0], p[1]]), firmware: p[2], alert: ack.alert })
+        Ok(PingReply {
+            id,
+            model: u16::from_le_bytes([p[0], p[1]]),
+            firmware: p[2],
+            alert: ack.alert,
+        })
     }
 
     /// Broadcast ping: every servo answers in ID order; collection stops at the first silence
-    /// longer than one reply could take (its return delay up to 508 us, turnaround, wire time,
-    /// USB allowance), so a scan takes milliseconds, not a fixed long wait.
+    /// longer than [`Bus::scan_silence`], so a scan takes tens of milliseconds, not a fixed
+    /// long wait.
     pub fn scan(&mut self) -> Result<Vec<PingReply>, BusError> {
-        let n = instruction::encode_ping(&mut self.tx, BROADCAST_ID)?;
-        self.send(n)?;
-        let gap = wire_time(n + STATUS_OVERHEAD + 3, self.baud)
+        self.scan_with_silence(self.scan_silence())
+    }
+
+    /// The silence that ends a scan: what one more reply could take (return delay up to its
+    /// maximum 508 us, turnaround, wire time, USB allowance) plus 20 ms for a busy host
+    /// scheduler, which is no hot path.
+    pub fn scan_silence(&self) -> Duration {
+        wire_time(10 + STATUS_OVERHEAD + 3, self.baud)
             + Duration::from_micros(508)
             + self.timing.turnaround
-            + self.timing.usb_allowance;
+            + self.timing.usb_allowance
+            + Duration::from_millis(20)
+    }
+
+    /// Broadcast ping, stopping at the first silence longer than `gap`.
+    pub fn scan_with_silence(&mut self, gap: Duration) -> Result<Vec<PingReply>, BusError> {
+        let n = instruction::encode_ping(&mut self.tx, BROADCAST_ID)?;
+        self.send(n)?;
         let mut found = Vec::new();
         loop {
             let before = found.len();
             self.receive(Instant::now() + gap, |f| {
                 if let Ok(s) = f.status() {
                     if let [a, b, fw] = *s.params {
-                        found.push(PingReply { id: s.id, model: u16::from_le_bytes([a, b]), firmware: fw, alert: s.error.alert });
+                        found.push(PingReply {
+                            id: s.id,
+                            model: u16::from_le_bytes([a, b]),
+                            firmware: fw,
+                            alert: s.error.alert,
+                        });
                         return true;
                     }
                 }
@@ -343,7 +448,10 @@ impl Bus {
 
     /// Read `out.len()` bytes at `address` of `id` into `out`.
     pub fn read(&mut self, id: u8, address: u16, out: &mut [u8]) -> Result<Ack, BusError> {
-        let len = u16::try_from(out.len()).map_err(|_| crate::Error::TooLong { length: out.len(), max: u16::MAX as usize })?;
+        let len = u16::try_from(out.len()).map_err(|_| crate::Error::TooLong {
+            length: out.len(),
+            max: u16::MAX as usize,
+        })?;
         let n = instruction::encode_read(&mut self.tx, id, address, len)?;
         self.transfer(id, n, Some(out.len()), out).map(|(a, _)| a)
     }
@@ -355,9 +463,14 @@ impl Bus {
     }
 
     /// Write without waiting (Status Return Level below 2, or broadcast).
-    pub fn write_unacknowledged(&mut self, id: u8, address: u16, data: &[u8]) -> Result<(), BusError> {
+    pub fn write_unacknowledged(
+        &mut self,
+        id: u8,
+        address: u16,
+        data: &[u8],
+    ) -> Result<(), BusError> {
         let n = instruction::encode_write(&mut self.tx, id, address, data)?;
-        self.send(n)
+        self.send_only(n)
     }
 
     /// Register a write to run on [`Bus::action`].
@@ -395,57 +508,112 @@ impl Bus {
     }
 
     /// Sync write `data_len` bytes at `address` to each `(id, data)`; no reply.
-    pub fn sync_write(&mut self, address: u16, data_len: u16, blocks: &[(u8, &[u8])]) -> Result<(), BusError> {
+    pub fn sync_write(
+        &mut self,
+        address: u16,
+        data_len: u16,
+        blocks: &[(u8, &[u8])],
+    ) -> Result<(), BusError> {
         let n = instruction::encode_sync_write(&mut self.tx, address, data_len, blocks)?;
-        self.send(n)
+        self.send_only(n)
     }
 
     /// Sync write one 4-byte value per servo (goal positions); no reply, no allocation.
     pub fn sync_write_u32(&mut self, address: u16, values: &[(u8, u32)]) -> Result<(), BusError> {
         let n = instruction::encode_sync_write_u32(&mut self.tx, address, values)?;
-        self.send(n)
+        self.send_only(n)
+    }
+
+    /// Bulk write `(id, address, data)` entries; no reply.
+    pub fn bulk_write(&mut self, entries: &[(u8, u16, &[u8])]) -> Result<(), BusError> {
+        let n = instruction::encode_bulk_write(&mut self.tx, entries)?;
+        self.send_only(n)
     }
 
     /// Sync read `length` bytes at `address` of `ids`, without allocating: servo `i`'s bytes go
     /// to `data[i*length..(i+1)*length]` and its outcome to `results[i]`. A silent servo costs
     /// the deadline but the others' replies are kept. Fails only when the port does.
-    pub fn sync_read_into(&mut self, address: u16, length: u16, ids: &[u8], data: &mut [u8], results: &mut [Result<Ack, ReplyError>]) -> Result<(), BusError> {
+    pub fn sync_read_into(
+        &mut self,
+        address: u16,
+        length: u16,
+        ids: &[u8],
+        data: &mut [u8],
+        results: &mut [Result<Ack, ReplyError>],
+    ) -> Result<(), BusError> {
         let n = instruction::encode_sync_read(&mut self.tx, address, length, ids)?;
         let per = usize::from(length);
         self.collect(n, ids.iter().map(|&id| (id, per)), data, results)
     }
 
     /// Sync read, returning a result per servo (in `ids` order).
-    pub fn sync_read(&mut self, address: u16, length: u16, ids: &[u8]) -> Result<Vec<Result<ReadReply, ReplyError>>, BusError> {
+    pub fn sync_read(
+        &mut self,
+        address: u16,
+        length: u16,
+        ids: &[u8],
+    ) -> Result<Vec<Result<ReadReply, ReplyError>>, BusError> {
         let per = usize::from(length);
         let mut data = vec![0u8; per * ids.len()];
         let mut results = vec![Err(ReplyError::Timeout(Duration::ZERO)); ids.len()];
         self.sync_read_into(address, length, ids, &mut data, &mut results)?;
-        Ok(owned(ids.iter().copied(), &data, ids.iter().map(|_| per), results))
+        Ok(owned(
+            ids.iter().copied(),
+            &data,
+            ids.iter().map(|_| per),
+            results,
+        ))
     }
 
     /// Bulk read each entry's range, without allocating: entry `i`'s bytes go to `data` at the
     /// sum of the earlier entries' lengths, its outcome to `results[i]`.
-    pub fn bulk_read_into(&mut self, entries: &[BulkReadEntry], data: &mut [u8], results: &mut [Result<Ack, ReplyError>]) -> Result<(), BusError> {
+    pub fn bulk_read_into(
+        &mut self,
+        entries: &[BulkReadEntry],
+        data: &mut [u8],
+        results: &mut [Result<Ack, ReplyError>],
+    ) -> Result<(), BusError> {
         let n = instruction::encode_bulk_read(&mut self.tx, entries)?;
-        self.collect(n, entries.iter().map(|e| (e.id, usize::from(e.length))), data, results)
+        self.collect(
+            n,
+            entries.iter().map(|e| (e.id, usize::from(e.length))),
+            data,
+            results,
+        )
     }
 
     /// Bulk read, returning a result per entry.
-    pub fn bulk_read(&mut self, entries: &[BulkReadEntry]) -> Result<Vec<Result<ReadReply, ReplyError>>, BusError> {
+    pub fn bulk_read(
+        &mut self,
+        entries: &[BulkReadEntry],
+    ) -> Result<Vec<Result<ReadReply, ReplyError>>, BusError> {
         let total = entries.iter().map(|e| usize::from(e.length)).sum();
         let mut data = vec![0u8; total];
         let mut results = vec![Err(ReplyError::Timeout(Duration::ZERO)); entries.len()];
         self.bulk_read_into(entries, &mut data, &mut results)?;
-        Ok(owned(entries.iter().map(|e| e.id), &data, entries.iter().map(|e| usize::from(e.length)), results))
+        Ok(owned(
+            entries.iter().map(|e| e.id),
+            &data,
+            entries.iter().map(|e| usize::from(e.length)),
+            results,
+        ))
     }
 
     /// Send `tx[..n]` and gather one reply per `(id, length)` into `data` / `results`.
-    fn collect(&mut self, n: usize, expect: impl Iterator<Item = (u8, usize)> + Clone, data: &mut [u8], results: &mut [Result<Ack, ReplyError>]) -> Result<(), BusError> {
+    fn collect(
+        &mut self,
+        n: usize,
+        expect: impl Iterator<Item = (u8, usize)> + Clone,
+        data: &mut [u8],
+        results: &mut [Result<Ack, ReplyError>],
+    ) -> Result<(), BusError> {
         let count = expect.clone().count();
         let total: usize = expect.clone().map(|(_, l)| l).sum();
         if results.len() < count || data.len() < total {
-            return Err(crate::Error::BufferTooSmall { needed: total.max(count) }.into());
+            return Err(crate::Error::BufferTooSmall {
+                needed: total.max(count),
+            }
+            .into());
         }
         self.send(n)?;
         let wait = self.deadline(n, count, count * STATUS_OVERHEAD + total);
@@ -461,10 +629,15 @@ impl Bus {
                 if id == s.id && matches!(results[i], Err(ReplyError::Timeout(_))) {
                     results[i] = match s.error.error {
                         Some(e) => Err(ReplyError::Refused(e)),
-                        None if s.params.len() != len => Err(ReplyError::Length { expected: len, got: s.params.len() }),
+                        None if s.params.len() != len => Err(ReplyError::Length {
+                            expected: len,
+                            got: s.params.len(),
+                        }),
                         None => {
                             data[offset..offset + len].copy_from_slice(s.params);
-                            Ok(Ack { alert: s.error.alert })
+                            Ok(Ack {
+                                alert: s.error.alert,
+                            })
                         }
                     };
                     pending -= 1;
@@ -477,7 +650,11 @@ impl Bus {
         if let Some(e) = err {
             // A damaged reply belongs to one of the servos still missing; the first of them is
             // the one whose turn it was.
-            if let Some(r) = results.iter_mut().take(count).find(|r| matches!(r, Err(ReplyError::Timeout(_)))) {
+            if let Some(r) = results
+                .iter_mut()
+                .take(count)
+                .find(|r| matches!(r, Err(ReplyError::Timeout(_))))
+            {
                 *r = Err(ReplyError::Corrupt(e));
             }
         }
@@ -485,44 +662,75 @@ impl Bus {
     }
 }
 
-fn owned(ids: impl Iterator<Item = u8>, data: &[u8], lens: impl Iterator<Item = usize>, results: Vec<Result<Ack, ReplyError>>) -> Vec<Result<ReadReply, ReplyError>> {
+fn owned(
+    ids: impl Iterator<Item = u8>,
+    data: &[u8],
+    lens: impl Iterator<Item = usize>,
+    results: Vec<Result<Ack, ReplyError>>,
+) -> Vec<Result<ReadReply, ReplyError>> {
     let mut offset = 0;
     ids.zip(lens)
         .zip(results)
         .map(|((id, len), r)| {
             let d = &data[offset..offset + len];
             offset += len;
-            r.map(|a| ReadReply { id, alert: a.alert, data: d.to_vec() })
+            r.map(|a| ReadReply {
+                id,
+                alert: a.alert,
+                data: d.to_vec(),
+            })
         })
         .collect()
 }
 
-/// The sysfs file of an FTDI adapter's latency timer for the port at `path` (symlinks
-/// resolved), if the port is a USB serial device.
-fn latency_file(path: &Path) -> Option<PathBuf> {
+/// Where USB serial adapters appear in sysfs.
+const USB_SERIAL_SYSFS: &str = "/sys/bus/usb-serial/devices";
+
+/// The latency timer file under `sysfs` for the port at `path` (symlinks resolved), if the
+/// port is a USB serial device.
+fn latency_file(sysfs: &Path, path: &Path) -> Option<PathBuf> {
     let dev = std::fs::canonicalize(path).ok()?;
-    let name = dev.file_name()?;
-    let f = Path::new("/sys/bus/usb-serial/devices").join(name).join("latency_timer");
+    let f = sysfs.join(dev.file_name()?).join("latency_timer");
     f.exists().then_some(f)
+}
+
+fn read_latency(sysfs: &Path, path: &Path) -> io::Result<Option<u32>> {
+    let Some(f) = latency_file(sysfs, path) else {
+        return Ok(None);
+    };
+    let s = std::fs::read_to_string(&f)?;
+    s.trim()
+        .parse()
+        .map(Some)
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {e}", f.display())))
+}
+
+fn write_latency(sysfs: &Path, path: &Path, ms: u32) -> io::Result<()> {
+    if !(1..=255).contains(&ms) {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("latency timer {ms} ms outside 1..=255"),
+        ));
+    }
+    let f = latency_file(sysfs, path).ok_or_else(|| {
+        io::Error::new(
+            io::ErrorKind::NotFound,
+            format!("{} is not an FTDI USB-serial port", path.display()),
+        )
+    })?;
+    std::fs::write(f, format!("{ms}\n"))
 }
 
 /// The FTDI latency timer (ms) of the port at `path`; `None` when the port is no FTDI
 /// USB-serial adapter (a pty, a CDC-ACM device).
 pub fn latency_timer(path: impl AsRef<Path>) -> io::Result<Option<u32>> {
-    let Some(f) = latency_file(path.as_ref()) else { return Ok(None) };
-    let s = std::fs::read_to_string(f)?;
-    s.trim().parse().map(Some).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
+    read_latency(Path::new(USB_SERIAL_SYSFS), path.as_ref())
 }
 
 /// Set the FTDI latency timer (1..=255 ms; needs write permission on sysfs, usually root or a
 /// udev rule). Fails with `NotFound` when the port is no FTDI adapter.
 pub fn set_latency_timer(path: impl AsRef<Path>, ms: u32) -> io::Result<()> {
-    if !(1..=255).contains(&ms) {
-        return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("latency timer {ms} ms outside 1..=255")));
-    }
-    let f = latency_file(path.as_ref())
-        .ok_or_else(|| io::Error::new(io::ErrorKind::NotFound, format!("{} is not an FTDI USB-serial port", path.as_ref().display())))?;
-    std::fs::write(f, format!("{ms}\n"))
+    write_latency(Path::new(USB_SERIAL_SYSFS), path.as_ref(), ms)
 }
 
 #[cfg(test)]
@@ -535,5 +743,27 @@ mod tests {
         assert_eq!(wire_time(18, 2_000_000), Duration::from_micros(90));
         assert_eq!(wire_time(60, 4_000_000), Duration::from_micros(150));
         assert_eq!(wire_time(34, 4_500_000), Duration::from_nanos(75_556));
+    }
+
+    #[test]
+    fn latency_timer_through_a_fake_sysfs() {
+        let root = std::env::temp_dir().join(format!("dxl-sysfs-{}", std::process::id()));
+        let dev = root.join("dev");
+        let sysfs = root.join("sys");
+        std::fs::create_dir_all(sysfs.join("ttyUSB7")).unwrap();
+        std::fs::create_dir_all(&dev).unwrap();
+        std::fs::write(dev.join("ttyUSB7"), b"").unwrap();
+        std::os::unix::fs::symlink(dev.join("ttyUSB7"), root.join("u2d2")).unwrap();
+        std::fs::write(sysfs.join("ttyUSB7/latency_timer"), b"16\n").unwrap();
+        let port = root.join("u2d2");
+        assert_eq!(read_latency(&sysfs, &port).unwrap(), Some(16));
+        write_latency(&sysfs, &port, 1).unwrap();
+        assert_eq!(read_latency(&sysfs, &port).unwrap(), Some(1));
+        assert_eq!(
+            write_latency(&sysfs, &port, 0).unwrap_err().kind(),
+            io::ErrorKind::InvalidInput
+        );
+        assert_eq!(read_latency(&sysfs, &dev).unwrap(), None);
+        std::fs::remove_dir_all(root).unwrap();
     }
 }

@@ -21,7 +21,12 @@ fn vectors() -> Vec<Vector> {
         .map(|e| Vector {
             name: e["name"].as_str().unwrap().to_owned(),
             kind: e["kind"].as_str().unwrap().to_owned(),
-            bytes: e["bytes"].as_str().unwrap().split_whitespace().map(|h| u8::from_str_radix(h, 16).unwrap()).collect(),
+            bytes: e["bytes"]
+                .as_str()
+                .unwrap()
+                .split_whitespace()
+                .map(|h| u8::from_str_radix(h, 16).unwrap())
+                .collect(),
         })
         .collect()
 }
@@ -43,22 +48,34 @@ fn every_vector_decodes_and_re_encodes_byte_for_byte() {
     for v in &vs {
         let mut d: Decoder = Decoder::new();
         let mut input: &[u8] = &v.bytes;
-        let frame = d.decode(&mut input).unwrap_or_else(|| panic!("{}: incomplete", v.name)).unwrap();
+        let frame = d
+            .decode(&mut input)
+            .unwrap_or_else(|| panic!("{}: incomplete", v.name))
+            .unwrap();
         assert!(input.is_empty(), "{}", v.name);
         assert_eq!(frame.bytes(), &v.bytes[..], "{}", v.name);
         let mut out = [0u8; 128];
         let n = match v.kind.as_str() {
             "instruction" => {
-                let p = frame.instruction_packet().unwrap_or_else(|e| panic!("{}: {e}", v.name));
-                if matches!(p.instruction, Instruction::FastSyncRead { .. } | Instruction::FastBulkRead(_)) {
+                let p = frame
+                    .instruction_packet()
+                    .unwrap_or_else(|e| panic!("{}: {e}", v.name));
+                if matches!(
+                    p.instruction,
+                    Instruction::FastSyncRead { .. } | Instruction::FastBulkRead(_)
+                ) {
                     last_fast_request = Some(fast_lengths(&p.instruction));
                 }
                 p.emit(&mut out).unwrap()
             }
             "status" if frame.is_fast_read_reply() => {
-                let lengths = last_fast_request.take().expect("fast reply follows its request");
+                let lengths = last_fast_request
+                    .take()
+                    .expect("fast reply follows its request");
                 let blocks: Vec<FastBlock<'_>> =
-                    fast_read::blocks(frame.bytes(), lengths.into_iter()).collect::<Result<_, _>>().unwrap();
+                    fast_read::blocks(frame.bytes(), lengths.into_iter())
+                        .collect::<Result<_, _>>()
+                        .unwrap();
                 assert_eq!(blocks.len(), 3, "{}", v.name);
                 fast_read::encode_reply(&mut out, &blocks).unwrap()
             }
@@ -72,19 +89,37 @@ fn every_vector_decodes_and_re_encodes_byte_for_byte() {
 #[test]
 fn typed_encoders_match_the_sdk_vectors() {
     let vs = vectors();
-    let find = |name: &str| vs.iter().find(|v| v.name == name && v.bytes.len() > 0).unwrap().bytes.clone();
+    let find = |name: &str| vs.iter().find(|v| v.name == name).unwrap().bytes.clone();
     let mut b = [0u8; 64];
-    let n = instruction::encode_sync_write_u32(&mut b, 116, &[(1, 2048), (2, 1024), (3, 3072), (4, 0)]).unwrap();
+    let n =
+        instruction::encode_sync_write_u32(&mut b, 116, &[(1, 2048), (2, 1024), (3, 3072), (4, 0)])
+            .unwrap();
     assert_eq!(&b[..n], &find("sync write goal position ids 1-4")[..]);
     let n = instruction::encode_sync_read(&mut b, 132, 4, &[1, 2, 3, 4]).unwrap();
     assert_eq!(&b[..n], &find("sync read present position ids 1-4")[..]);
-    let e = [BulkReadEntry { id: 1, address: 132, length: 4 }, BulkReadEntry { id: 2, address: 70, length: 1 }];
+    let e = [
+        BulkReadEntry {
+            id: 1,
+            address: 132,
+            length: 4,
+        },
+        BulkReadEntry {
+            id: 2,
+            address: 70,
+            length: 1,
+        },
+    ];
     let n = instruction::encode_bulk_read(&mut b, &e).unwrap();
     assert_eq!(&b[..n], &find("bulk read pos id1, hw error id2")[..]);
-    let n = instruction::encode_bulk_write(&mut b, &[(1, 65, &[1]), (2, 116, &2048u32.to_le_bytes())]).unwrap();
+    let n =
+        instruction::encode_bulk_write(&mut b, &[(1, 65, &[1]), (2, 116, &2048u32.to_le_bytes())])
+            .unwrap();
     assert_eq!(&b[..n], &find("bulk write led id1, goal id2")[..]);
     let n = instruction::encode_write(&mut b, 1, 116, &[0xFF, 0xFF, 0xFF, 0xFD]).unwrap();
-    assert_eq!(&b[..n], &find("write id 1, 116 <- FF FF FF FD (stuffed; pattern straddles)")[..]);
+    assert_eq!(
+        &b[..n],
+        &find("write id 1, 116 <- FF FF FF FD (stuffed; pattern straddles)")[..]
+    );
     let n = instruction::encode_ping(&mut b, 0xFE).unwrap();
     assert_eq!(&b[..n], &find("broadcast ping")[..]);
 }
@@ -92,12 +127,24 @@ fn typed_encoders_match_the_sdk_vectors() {
 #[test]
 fn status_error_bits_are_typed() {
     let vs = vectors();
-    let alert = vs.iter().find(|v| v.name == "status id 1, alert bit only").unwrap();
+    let alert = vs
+        .iter()
+        .find(|v| v.name == "status id 1, alert bit only")
+        .unwrap();
     let mut d: Decoder = Decoder::new();
     let mut i: &[u8] = &alert.bytes;
     let s = d.decode(&mut i).unwrap().unwrap().status().unwrap().error;
-    assert_eq!(s, ErrorField { alert: true, error: None });
-    let acc = vs.iter().find(|v| v.name == "status id 1, access error").unwrap();
+    assert_eq!(
+        s,
+        ErrorField {
+            alert: true,
+            error: None
+        }
+    );
+    let acc = vs
+        .iter()
+        .find(|v| v.name == "status id 1, access error")
+        .unwrap();
     let mut i: &[u8] = &acc.bytes;
     let s = d.decode(&mut i).unwrap().unwrap().status().unwrap().error;
     assert_eq!(s.error, Some(dynamixel::ErrorNumber::Access));
@@ -106,7 +153,12 @@ fn status_error_bits_are_typed() {
 #[test]
 fn a_damaged_fast_block_keeps_the_ones_before_it() {
     let vs = vectors();
-    let mut bytes = vs.iter().find(|v| v.name.starts_with("fast sync read reply")).unwrap().bytes.clone();
+    let mut bytes = vs
+        .iter()
+        .find(|v| v.name.starts_with("fast sync read reply"))
+        .unwrap()
+        .bytes
+        .clone();
     bytes[18] ^= 1; // second block's data
     let r: Vec<_> = fast_read::blocks(&bytes, [4usize; 3].into_iter()).collect();
     assert_eq!(r.len(), 2);
@@ -121,7 +173,10 @@ fn decode_all(bytes: &[u8]) -> (Vec<Vec<u8>>, usize) {
     while let Some(r) = d.decode(&mut input) {
         match r {
             Ok(f) => {
-                assert!(dynamixel::Packet::new_checked(f.bytes()).unwrap().check_crc().is_ok());
+                assert!(dynamixel::Packet::new_checked(f.bytes())
+                    .unwrap()
+                    .check_crc()
+                    .is_ok());
                 frames.push(f.body().to_vec())
             }
             Err(_) => errors += 1,
@@ -209,10 +264,17 @@ fn exhaustive_short_payloads_over_00_fd_ff() {
             let f = d.decode(&mut input).unwrap().unwrap();
             assert_eq!(
                 f.instruction_packet().unwrap().instruction,
-                Instruction::Write { address: 116, data: &data },
+                Instruction::Write {
+                    address: 116,
+                    data: &data
+                },
                 "{data:02X?}"
             );
-            let s = Status { id: 1, error: ErrorField::OK, params: &data };
+            let s = Status {
+                id: 1,
+                error: ErrorField::OK,
+                params: &data,
+            };
             let mut b = [0u8; 64];
             let n = s.emit(&mut b).unwrap();
             let mut input: &[u8] = &b[..n];
@@ -245,4 +307,142 @@ fn a_million_random_bytes_never_panic_nor_yield_a_bad_crc() {
     // Every yielded frame was CRC-checked in decode_all; random data must mostly be rejected.
     assert!(errors > 1000, "{errors} errors");
     assert!(frames.len() < errors / 100, "{} frames", frames.len());
+}
+
+/// An instruction of any kind, built from owned parts.
+#[derive(Debug, Clone)]
+enum Owned {
+    Read(u16, u16),
+    RegWrite(u16, Vec<u8>),
+    SyncRead(u16, u16, Vec<u8>),
+    SyncWrite(u16, Vec<(u8, Vec<u8>)>),
+    BulkRead(Vec<BulkReadEntry>),
+    BulkWrite(Vec<(u8, u16, Vec<u8>)>),
+}
+
+fn owned_instruction() -> impl Strategy<Value = Owned> {
+    let data = || proptest::collection::vec(rich_byte(), 1..8);
+    let id = || 0u8..=252;
+    prop_oneof![
+        (any::<u16>(), any::<u16>()).prop_map(|(a, l)| Owned::Read(a, l)),
+        (any::<u16>(), data()).prop_map(|(a, d)| Owned::RegWrite(a, d)),
+        (
+            any::<u16>(),
+            any::<u16>(),
+            proptest::collection::vec(id(), 1..6)
+        )
+            .prop_map(|(a, l, ids)| Owned::SyncRead(a, l, ids)),
+        (
+            any::<u16>(),
+            1usize..6,
+            proptest::collection::vec((id(), proptest::collection::vec(rich_byte(), 8)), 1..5)
+        )
+            .prop_map(|(a, n, b)| Owned::SyncWrite(
+                a,
+                b.into_iter().map(|(i, d)| (i, d[..n].to_vec())).collect()
+            )),
+        proptest::collection::vec((id(), any::<u16>(), any::<u16>()), 1..5).prop_map(|v| {
+            Owned::BulkRead(
+                v.into_iter()
+                    .map(|(id, address, length)| BulkReadEntry {
+                        id,
+                        address,
+                        length,
+                    })
+                    .collect(),
+            )
+        }),
+        proptest::collection::vec((id(), any::<u16>(), data()), 1..4).prop_map(Owned::BulkWrite),
+    ]
+}
+
+fn emit_owned(o: &Owned, buf: &mut [u8]) -> usize {
+    match o {
+        Owned::Read(a, l) => instruction::encode_read(buf, 9, *a, *l),
+        Owned::RegWrite(a, d) => Instruction::RegWrite {
+            address: *a,
+            data: d,
+        }
+        .emit(9, buf),
+        Owned::SyncRead(a, l, ids) => instruction::encode_sync_read(buf, *a, *l, ids),
+        Owned::SyncWrite(a, b) => {
+            let blocks: Vec<(u8, &[u8])> = b.iter().map(|(i, d)| (*i, &d[..])).collect();
+            instruction::encode_sync_write(buf, *a, b[0].1.len() as u16, &blocks)
+        }
+        Owned::BulkRead(e) => instruction::encode_bulk_read(buf, e),
+        Owned::BulkWrite(e) => {
+            let entries: Vec<(u8, u16, &[u8])> =
+                e.iter().map(|(i, a, d)| (*i, *a, &d[..])).collect();
+            instruction::encode_bulk_write(buf, &entries)
+        }
+    }
+    .unwrap()
+}
+
+fn matches_owned(o: &Owned, i: &Instruction<'_>) -> bool {
+    match (o, i) {
+        (Owned::Read(a, l), Instruction::Read { address, length }) => (a, l) == (address, length),
+        (Owned::RegWrite(a, d), Instruction::RegWrite { address, data }) => {
+            a == address && d[..] == **data
+        }
+        (
+            Owned::SyncRead(a, l, ids),
+            Instruction::SyncRead {
+                address,
+                length,
+                ids: got,
+            },
+        ) => (a, l) == (address, length) && ids[..] == **got,
+        (Owned::SyncWrite(a, b), Instruction::SyncWrite(w)) => {
+            *a == w.address() && w.iter().map(|(i, d)| (i, d.to_vec())).eq(b.iter().cloned())
+        }
+        (Owned::BulkRead(e), Instruction::BulkRead(r)) => r.iter().eq(e.iter().copied()),
+        (Owned::BulkWrite(e), Instruction::BulkWrite(w)) => w
+            .iter()
+            .map(|(i, a, d)| (i, a, d.to_vec()))
+            .eq(e.iter().cloned()),
+        _ => false,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 5_000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Every instruction shape survives encode -> decode, fed in chunks split anywhere.
+    #[test]
+    fn every_instruction_round_trips_in_chunks(o in owned_instruction(), cuts in proptest::collection::vec(any::<prop::sample::Index>(), 0..4)) {
+        let mut buf = [0u8; 256];
+        let n = emit_owned(&o, &mut buf);
+        let mut cuts: Vec<usize> = cuts.iter().map(|c| c.index(n)).collect();
+        cuts.sort_unstable();
+        let mut d: Decoder<256> = Decoder::new();
+        let mut got = 0;
+        let mut start = 0;
+        for end in cuts.into_iter().chain([n]) {
+            let mut input: &[u8] = &buf[start..end];
+            while let Some(r) = d.decode(&mut input) {
+                let f = r.unwrap();
+                let p = f.instruction_packet().unwrap();
+                prop_assert!(matches_owned(&o, &p.instruction), "{:?} vs {:?}", o, p.instruction);
+                got += 1;
+            }
+            start = end;
+        }
+        prop_assert_eq!(got, 1);
+    }
+
+    /// Fast-read replies: encode -> split gives the blocks back.
+    #[test]
+    fn fast_read_replies_round_trip(blocks in proptest::collection::vec((0u8..=252, any::<u8>(), proptest::collection::vec(rich_byte(), 0..6)), 1..5)) {
+        let fb: Vec<FastBlock<'_>> = blocks.iter().map(|(id, e, d)| FastBlock { id: *id, error: ErrorField::from_byte(*e), data: d }).collect();
+        let mut buf = [0u8; 128];
+        let n = fast_read::encode_reply(&mut buf, &fb).unwrap();
+        // The whole packet is valid: its CRC is the last block's.
+        let mut d: Decoder<128> = Decoder::new();
+        let mut input: &[u8] = &buf[..n];
+        let f = d.decode(&mut input).unwrap().unwrap();
+        prop_assert!(f.is_fast_read_reply());
+        let back: Vec<FastBlock<'_>> = fast_read::blocks(f.bytes(), blocks.iter().map(|b| b.2.len())).collect::<Result<_, _>>().unwrap();
+        prop_assert_eq!(back, fb);
+    }
 }

@@ -27,20 +27,38 @@ fn send(bus: &mut SimBus, ins: Instruction<'_>, id: u8) -> Vec<Reply> {
     let mut out = Vec::new();
     while let Some(r) = d.decode(&mut input) {
         let s = r.unwrap().status().unwrap();
-        out.push(Reply { id: s.id, error: s.error, params: s.params.to_vec() });
+        out.push(Reply {
+            id: s.id,
+            error: s.error,
+            params: s.params.to_vec(),
+        });
     }
     out
 }
 
 fn write(bus: &mut SimBus, id: u8, r: &table::Register, v: i64) -> Option<ErrorNumber> {
     let data = r.encode(v);
-    let rep = send(bus, Instruction::Write { address: r.address, data: &data[..usize::from(r.size)] }, id);
+    let rep = send(
+        bus,
+        Instruction::Write {
+            address: r.address,
+            data: &data[..usize::from(r.size)],
+        },
+        id,
+    );
     assert_eq!(rep.len(), 1, "write of {} to id {id}", r.name);
     rep[0].error.error
 }
 
 fn read(bus: &mut SimBus, id: u8, r: &table::Register) -> i64 {
-    let rep = send(bus, Instruction::Read { address: r.address, length: u16::from(r.size) }, id);
+    let rep = send(
+        bus,
+        Instruction::Read {
+            address: r.address,
+            length: u16::from(r.size),
+        },
+        id,
+    );
     assert_eq!(rep[0].error.error, None);
     r.decode(&rep[0].params).unwrap()
 }
@@ -49,7 +67,14 @@ fn read(bus: &mut SimBus, id: u8, r: &table::Register) -> i64 {
 fn ping_reports_model_311() {
     let mut b = bus(&[1]);
     let r = send(&mut b, Instruction::Ping, 1);
-    assert_eq!(r, vec![Reply { id: 1, error: ErrorField::OK, params: vec![0x37, 0x01, 0x29] }]);
+    assert_eq!(
+        r,
+        vec![Reply {
+            id: 1,
+            error: ErrorField::OK,
+            params: vec![0x37, 0x01, 0x29]
+        }]
+    );
 }
 
 #[test]
@@ -57,54 +82,137 @@ fn eeprom_is_locked_while_torque_is_on() {
     let mut b = bus(&[1]);
     assert_eq!(write(&mut b, 1, &mx64::RETURN_DELAY_TIME, 0), None);
     assert_eq!(write(&mut b, 1, &mx64::TORQUE_ENABLE, 1), None);
-    assert_eq!(write(&mut b, 1, &mx64::RETURN_DELAY_TIME, 10), Some(ErrorNumber::Access));
+    assert_eq!(
+        write(&mut b, 1, &mx64::RETURN_DELAY_TIME, 10),
+        Some(ErrorNumber::Access)
+    );
     assert_eq!(read(&mut b, 1, &mx64::RETURN_DELAY_TIME), 0);
 }
 
 #[test]
 fn table_bounds_ranges_and_lengths() {
     let mut b = bus(&[1]);
-    let past = send(&mut b, Instruction::Read { address: 660, length: 4 }, 1);
+    let past = send(
+        &mut b,
+        Instruction::Read {
+            address: 660,
+            length: 4,
+        },
+        1,
+    );
     assert_eq!(past[0].error.error, Some(ErrorNumber::Access));
-    let last = send(&mut b, Instruction::Read { address: 658, length: 4 }, 1);
+    let last = send(
+        &mut b,
+        Instruction::Read {
+            address: 658,
+            length: 4,
+        },
+        1,
+    );
     assert_eq!((last[0].error.error, last[0].params.len()), (None, 4));
-    assert_eq!(write(&mut b, 1, &mx64::PRESENT_POSITION, 0), Some(ErrorNumber::Access));
-    assert_eq!(write(&mut b, 1, &mx64::OPERATING_MODE, 2), Some(ErrorNumber::DataRange));
-    let half = send(&mut b, Instruction::Write { address: 116, data: &[0, 8] }, 1);
+    assert_eq!(
+        write(&mut b, 1, &mx64::PRESENT_POSITION, 0),
+        Some(ErrorNumber::Access)
+    );
+    assert_eq!(
+        write(&mut b, 1, &mx64::OPERATING_MODE, 2),
+        Some(ErrorNumber::DataRange)
+    );
+    let half = send(
+        &mut b,
+        Instruction::Write {
+            address: 116,
+            data: &[0, 8],
+        },
+        1,
+    );
     assert_eq!(half[0].error.error, Some(ErrorNumber::DataLength));
-    assert_eq!(write(&mut b, 1, &mx64::GOAL_POSITION, 5000), Some(ErrorNumber::DataLimit));
+    assert_eq!(
+        write(&mut b, 1, &mx64::GOAL_POSITION, 5000),
+        Some(ErrorNumber::DataLimit)
+    );
 }
 
 #[test]
 fn status_return_level_and_broadcast_rules() {
     let mut b = bus(&[1, 2, 3]);
     // Broadcast ping: everyone, in ID order.
-    let ids: Vec<u8> = send(&mut b, Instruction::Ping, 0xFE).iter().map(|r| r.id).collect();
+    let ids: Vec<u8> = send(&mut b, Instruction::Ping, 0xFE)
+        .iter()
+        .map(|r| r.id)
+        .collect();
     assert_eq!(ids, [1, 2, 3]);
     // Broadcast write: applied, not answered.
-    assert!(send(&mut b, Instruction::Write { address: 65, data: &[1] }, 0xFE).is_empty());
+    assert!(send(
+        &mut b,
+        Instruction::Write {
+            address: 65,
+            data: &[1]
+        },
+        0xFE
+    )
+    .is_empty());
     assert_eq!(read(&mut b, 3, &mx64::LED), 1);
     // Level 1: reads answered, writes not; level 0: only pings.
     assert_eq!(write(&mut b, 2, &mx64::STATUS_RETURN_LEVEL, 1), None);
-    assert!(send(&mut b, Instruction::Write { address: 65, data: &[0] }, 2).is_empty());
+    assert!(send(
+        &mut b,
+        Instruction::Write {
+            address: 65,
+            data: &[0]
+        },
+        2
+    )
+    .is_empty());
     assert_eq!(read(&mut b, 2, &mx64::LED), 0);
     b.servo_mut(2).unwrap();
-    send(&mut b, Instruction::Write { address: 68, data: &[0] }, 2);
-    assert!(send(&mut b, Instruction::Read { address: 65, length: 1 }, 2).is_empty());
+    send(
+        &mut b,
+        Instruction::Write {
+            address: 68,
+            data: &[0],
+        },
+        2,
+    );
+    assert!(send(
+        &mut b,
+        Instruction::Read {
+            address: 65,
+            length: 1
+        },
+        2
+    )
+    .is_empty());
     assert_eq!(send(&mut b, Instruction::Ping, 2).len(), 1);
 }
 
 #[test]
 fn reg_write_waits_for_action() {
     let mut b = bus(&[1, 2]);
-    let r = send(&mut b, Instruction::RegWrite { address: 65, data: &[1] }, 1);
+    let r = send(
+        &mut b,
+        Instruction::RegWrite {
+            address: 65,
+            data: &[1],
+        },
+        1,
+    );
     assert_eq!(r[0].error.error, None);
     assert_eq!(read(&mut b, 1, &mx64::REGISTERED_INSTRUCTION), 1);
     assert_eq!(read(&mut b, 1, &mx64::LED), 0);
     assert!(send(&mut b, Instruction::Action, 0xFE).is_empty());
-    assert_eq!((read(&mut b, 1, &mx64::LED), read(&mut b, 1, &mx64::REGISTERED_INSTRUCTION)), (1, 0));
+    assert_eq!(
+        (
+            read(&mut b, 1, &mx64::LED),
+            read(&mut b, 1, &mx64::REGISTERED_INSTRUCTION)
+        ),
+        (1, 0)
+    );
     // Action without a registered write: instruction error.
-    assert_eq!(send(&mut b, Instruction::Action, 2)[0].error.error, Some(ErrorNumber::Instruction));
+    assert_eq!(
+        send(&mut b, Instruction::Action, 2)[0].error.error,
+        Some(ErrorNumber::Instruction)
+    );
 }
 
 #[test]
@@ -113,13 +221,33 @@ fn hardware_error_sets_the_alert_bit_until_reboot() {
     write(&mut b, 1, &mx64::TORQUE_ENABLE, 1);
     assert!(b.inject_hardware_error(1, table::HardwareError::OVERLOAD));
     let p = send(&mut b, Instruction::Ping, 1);
-    assert_eq!(p[0].error, ErrorField { alert: true, error: None });
+    assert_eq!(
+        p[0].error,
+        ErrorField {
+            alert: true,
+            error: None
+        }
+    );
     // Overload is in the default shutdown mask: torque went off and cannot come back.
     assert_eq!(read(&mut b, 1, &mx64::TORQUE_ENABLE), 0);
     assert_eq!(read(&mut b, 1, &mx64::HARDWARE_ERROR_STATUS), 0x20);
-    assert_eq!(write(&mut b, 1, &mx64::TORQUE_ENABLE, 1), Some(ErrorNumber::ResultFail));
+    assert_eq!(
+        write(&mut b, 1, &mx64::TORQUE_ENABLE, 1),
+        Some(ErrorNumber::ResultFail)
+    );
     b.advance(Duration::from_millis(50));
-    assert!(send(&mut b, Instruction::Read { address: 132, length: 4 }, 1)[0].error.alert);
+    assert!(
+        send(
+            &mut b,
+            Instruction::Read {
+                address: 132,
+                length: 4
+            },
+            1
+        )[0]
+        .error
+        .alert
+    );
     // The reboot's own reply still carries the alert; after it, all clear.
     assert!(send(&mut b, Instruction::Reboot, 1)[0].error.alert);
     assert_eq!(send(&mut b, Instruction::Ping, 1)[0].error, ErrorField::OK);
@@ -133,7 +261,13 @@ fn factory_reset_keeps_what_its_mode_says() {
     write(&mut b, 5, &mx64::BAUD_RATE, 3);
     let r = send(&mut b, Instruction::FactoryReset(ResetMode::ExceptId), 5);
     assert_eq!(r[0].error.error, None);
-    assert_eq!((read(&mut b, 5, &mx64::RETURN_DELAY_TIME), read(&mut b, 5, &mx64::BAUD_RATE)), (250, 1));
+    assert_eq!(
+        (
+            read(&mut b, 5, &mx64::RETURN_DELAY_TIME),
+            read(&mut b, 5, &mx64::BAUD_RATE)
+        ),
+        (250, 1)
+    );
 }
 
 /// Time (ms, 1 ms steps) until the profile ends (Moving Status bit 1 clears) at `goal`.
@@ -152,7 +286,12 @@ fn profile_arrival_ms(b: &mut SimBus, goal: i64) -> u64 {
 #[test]
 fn profile_timing_follows_the_e_manual_formula() {
     // (profile velocity, profile acceleration, distance in ticks)
-    for &(v, a, dist) in &[(100i64, 20i64, 1024i64), (200, 50, 2000), (60, 0, 500), (300, 10, 300)] {
+    for &(v, a, dist) in &[
+        (100i64, 20i64, 1024i64),
+        (200, 50, 2000),
+        (60, 0, 500),
+        (300, 10, 300),
+    ] {
         let mut b = bus(&[1]);
         write(&mut b, 1, &mx64::PROFILE_VELOCITY, v);
         write(&mut b, 1, &mx64::PROFILE_ACCELERATION, a);
@@ -174,7 +313,10 @@ fn profile_timing_follows_the_e_manual_formula() {
         } else {
             2.0 * (4096.0 * df / af).sqrt()
         };
-        assert!((got - expect).abs() <= 2.0, "V {v} A {a} d {dist}: {got} ms, formula {expect} ms");
+        assert!(
+            (got - expect).abs() <= 2.0,
+            "V {v} A {a} d {dist}: {got} ms, formula {expect} ms"
+        );
         // The horn follows the reference like a servo: close to the goal soon after.
         b.advance(Duration::from_millis(200));
         let present = read(&mut b, 1, &mx64::PRESENT_POSITION);
@@ -219,7 +361,10 @@ fn bus_watchdog_stops_the_servo() {
     assert!(stopped < 4000);
     b.advance(Duration::from_millis(300));
     assert!((read(&mut b, 1, &mx64::PRESENT_POSITION) - stopped).abs() <= 3);
-    assert_eq!(write(&mut b, 1, &mx64::GOAL_POSITION, 4000), Some(ErrorNumber::DataRange));
+    assert_eq!(
+        write(&mut b, 1, &mx64::GOAL_POSITION, 4000),
+        Some(ErrorNumber::DataRange)
+    );
     assert_eq!(write(&mut b, 1, &mx64::BUS_WATCHDOG, 0), None);
     assert_eq!(write(&mut b, 1, &mx64::GOAL_POSITION, 4000), None);
 }
@@ -248,4 +393,43 @@ fn faults_drop_corrupt_and_silence_replies() {
     let mut d: Decoder = Decoder::new();
     let mut input: &[u8] = &bytes;
     assert!(matches!(d.decode(&mut input), Some(Err(_))));
+    b.truncate_next_replies(1);
+    let half = b.transact(&buf[..n]);
+    assert_eq!(half.len(), 7);
+    let mut d: Decoder = Decoder::new();
+    let mut input: &[u8] = &half;
+    assert!(d.decode(&mut input).is_none());
+    assert_eq!(send(&mut b, Instruction::Ping, 1).len(), 1);
+}
+
+#[test]
+fn homing_offset_and_reverse_mode_change_the_hosts_frame() {
+    let mut b = bus(&[1]);
+    assert_eq!(read(&mut b, 1, &mx64::PRESENT_POSITION), 2048);
+    write(&mut b, 1, &mx64::HOMING_OFFSET, 100);
+    assert_eq!(read(&mut b, 1, &mx64::PRESENT_POSITION), 2148);
+    write(&mut b, 1, &mx64::HOMING_OFFSET, 0);
+    write(&mut b, 1, &mx64::DRIVE_MODE, 1);
+    write(&mut b, 1, &mx64::TORQUE_ENABLE, 1);
+    write(&mut b, 1, &mx64::GOAL_POSITION, 2048 + 1024);
+    b.advance(Duration::from_millis(1500));
+    assert!((read(&mut b, 1, &mx64::PRESENT_POSITION) - 3072).abs() <= 3);
+    // The horn turned the other way.
+    assert!((b.servo(1).unwrap().position_rad() + std::f64::consts::FRAC_PI_2).abs() < 0.01);
+}
+
+#[test]
+fn a_new_id_takes_effect_at_once() {
+    let mut b = bus(&[1, 2]);
+    assert_eq!(write(&mut b, 1, &mx64::ID, 9), None);
+    assert!(send(&mut b, Instruction::Ping, 1).is_empty());
+    assert_eq!(
+        send(&mut b, Instruction::Ping, 9)[0].params,
+        [0x37, 0x01, 0x29]
+    );
+    let ids: Vec<u8> = send(&mut b, Instruction::Ping, 0xFE)
+        .iter()
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(ids, [2, 9]);
 }

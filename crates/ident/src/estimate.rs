@@ -29,11 +29,25 @@ pub enum Method {
     Logdec,
     /// The refined log decrement over every cycle ([`logdec::refined`]).
     Refined,
+    /// Forced segments fitted as the whole response to the logged command with the servo's delay
+    /// as a parameter ([`crate::response::fit`]); free segments, and [`Method::fit`] which has no
+    /// command, use [`Method::Nls`].
+    Response,
 }
 
 impl Method {
     /// The accepted names, for help and error texts.
-    pub const NAMES: &'static str = "nls, logdec, refined";
+    pub const NAMES: &'static str = "nls, logdec, refined, response";
+
+    /// The method's name, as accepted by [`Method::from_name`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Nls => "nls",
+            Method::Logdec => "logdec",
+            Method::Refined => "refined",
+            Method::Response => "response",
+        }
+    }
 
     /// Parse a method name.
     pub fn from_name(s: &str) -> Option<Self> {
@@ -41,6 +55,7 @@ impl Method {
             "nls" => Some(Method::Nls),
             "logdec" => Some(Method::Logdec),
             "refined" => Some(Method::Refined),
+            "response" => Some(Method::Response),
             _ => None,
         }
     }
@@ -49,7 +64,7 @@ impl Method {
     /// only by the paper's method, which reads its peaks from it.
     pub fn fit(self, t: &[f64], y: &[f64], level: f64) -> Result<ModeFit, IdentError> {
         match self {
-            Method::Nls => nls::fit(t, y).map(|f| f.mode),
+            Method::Nls | Method::Response => nls::fit(t, y).map(|f| f.mode),
             Method::Logdec => logdec::paper(t, y, level),
             Method::Refined => logdec::refined(t, y),
         }

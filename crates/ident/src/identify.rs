@@ -9,6 +9,7 @@ use crate::logformat::{command_topic, link_topic, state_topic};
 use crate::nls::{self, NlsFit};
 use crate::read::{Recording, Series, Truncation};
 use crate::recommend::{recommend, Recommendation};
+use crate::response;
 use crate::segment::{find_segments, Experiment, Rejected, Window};
 use crate::uncertainty::{ci95, pool_modes, Pooled};
 
@@ -41,9 +42,12 @@ pub struct SegmentResult {
     pub zeta: f64,
     /// 95 % interval of zeta.
     pub zeta_ci95: Option<[f64; 2]>,
-    /// Details of the least-squares fit (method `nls`).
+    /// Details of the least-squares fit (methods `nls`, `response`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub nls: Option<NlsDetails>,
+    /// The servo delay (s) and its standard error, from a forced-response fit (method `response`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delay: Option<[f64; 2]>,
     /// The fitted curve, for plots.
     #[serde(skip)]
     pub curve: Option<NlsFit>,
@@ -115,7 +119,8 @@ pub struct Identification {
     pub truncation: Option<Truncation>,
 }
 
-/// Identify `joint` (or the only joint with a response) in `rec` with `method`.
+/// Identify `joint` in `rec` with `method`; without a name, the only joint with a link topic (or,
+/// when none has one, the only joint with a servo state).
 pub fn identify(
     rec: &Recording,
     joint: Option<&str>,
@@ -140,12 +145,21 @@ pub fn identify(
             j.to_string()
         }
         None => {
-            let with: Vec<&String> = rec
-                .joints
-                .iter()
-                .filter(|(_, l)| !l.link.is_empty() || !l.position.is_empty())
-                .map(|(n, _)| n)
-                .collect();
+            // The joint with a measured link angle is the one being identified; failing that,
+            // the only one with any response.
+            let pick = |f: fn(&crate::read::JointLog) -> bool| -> Vec<&String> {
+                rec.joints
+                    .iter()
+                    .filter(|(_, l)| f(l))
+                    .map(|(n, _)| n)
+                    .collect()
+            };
+            let linked = pick(|l| !l.link.is_empty());
+            let with = if linked.is_empty() {
+                pick(|l| !l.position.is_empty())
+            } else {
+                linked
+            };
             match with.as_slice() {
                 [one] => (*one).clone(),
                 [] => {
@@ -198,7 +212,7 @@ pub fn identify(
     let (windows, mut rejected) = find_segments(&log.shaped, response);
     let mut segments = Vec::new();
     for w in windows {
-        match fit_window(response, &w, method) {
+        match fit_window(response, &log.shaped, &w, method) {
             Ok(s) => segments.push(s),
             Err(e) => rejected.push(Rejected {
                 experiment: w.experiment,
@@ -256,12 +270,24 @@ pub fn identify(
     };
     let consistent = !(head.wn.inconsistent || head.zeta.inconsistent);
     if !consistent {
+        let spread = |f: fn(&SegmentResult) -> f64, centre: f64| {
+            let own = segments
+                .iter()
+                .filter(|s| s.experiment == head.experiment)
+                .map(f);
+            let (lo, hi) = own.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                (l.min(v), h.max(v))
+            });
+            100.0 * (hi - lo) / centre
+        };
         warnings.push(format!(
-            "the {} segments disagree beyond their error bars (Cochran's Q: wn {:.1}, zeta {:.1} on {} df): a different wearer or a loose socket? the intervals were widened",
+            "the {} segments disagree beyond their error bars (Cochran's Q: wn {:.1}, zeta {:.1} on {} df; spread wn {:.2} %, zeta {:.1} %): a different wearer, a loose socket, or dynamics the model lacks; the intervals were widened",
             head.experiment.name(),
             head.wn.q,
             head.zeta.q,
-            head.wn.df
+            head.wn.df,
+            spread(|s| s.wn, head.wn.value),
+            spread(|s| s.zeta, head.zeta.value),
         ));
     }
     if pooled.len() > 1 {
@@ -292,15 +318,28 @@ pub fn identify(
 }
 
 /// Fit one window with `method`.
-fn fit_window(response: &Series, w: &Window, method: Method) -> Result<SegmentResult, IdentError> {
+fn fit_window(
+    response: &Series,
+    command: &Series,
+    w: &Window,
+    method: Method,
+) -> Result<SegmentResult, IdentError> {
     let (t, y) = response.window(w.start, w.end);
-    let (mode, curve) = match method {
-        Method::Nls => {
+    let (mut mode, curve) = match method {
+        Method::Nls | Method::Response => {
             let f = nls::fit(t, y)?;
             (f.mode, Some(f))
         }
         m => (m.fit(t, y, w.level)?, None),
     };
+    let mut delay = None;
+    if method == Method::Response && w.experiment == Experiment::Forced {
+        // From a little before the move to the end of the ringing.
+        let (tr, yr) = response.window(w.move_start - RESPONSE_LEAD, w.end);
+        let r = response::fit(tr, yr, command, mode)?;
+        mode = r.mode;
+        delay = Some([r.delay, r.delay_std]);
+    }
     let nls = curve.as_ref().map(|f| NlsDetails {
         amplitude: f.amplitude,
         offset: f.offset(),
@@ -319,6 +358,10 @@ fn fit_window(response: &Series, w: &Window, method: Method) -> Result<SegmentRe
         zeta: mode.zeta,
         zeta_ci95: mode.zeta_std.map(|s| ci95(mode.zeta, s)),
         nls,
+        delay,
         curve,
     })
 }
+
+/// How long before a move the forced-response fit starts (s): the plant at rest.
+const RESPONSE_LEAD: f64 = 0.1;

@@ -15,6 +15,7 @@ pub mod logformat;
 pub mod nls;
 pub mod read;
 pub mod recommend;
+pub mod response;
 pub mod segment;
 pub mod spectrum;
 pub mod synth;

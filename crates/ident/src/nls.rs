@@ -129,7 +129,7 @@ fn finish(
     let residual_std = (acc.rss / dof).sqrt();
     let duration = t[n - 1] - t[0];
     let cycles = w * duration / std::f64::consts::TAU;
-    if !(s > 0.0 && s < w) || !p.iter().all(|v| v.is_finite()) {
+    if !(s > 0.0 && s < w && p.iter().all(|v| v.is_finite())) {
         return Err(IdentError::Unfittable(format!(
             "the fit found no damped oscillation (decay rate {s:.3} 1/s at {w:.3} rad/s)"
         )));

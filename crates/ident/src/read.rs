@@ -37,6 +37,18 @@ impl Series {
         self.y.push(y);
     }
 
+    /// Put the samples in time order (messages of one topic may be logged slightly out of order,
+    /// e.g. IMU samples stamped on arrival); a no-op when they already are.
+    fn sort_by_time(&mut self) {
+        if self.t.windows(2).all(|w| w[0] <= w[1]) {
+            return;
+        }
+        let mut pairs: Vec<(f64, f64)> =
+            self.t.iter().copied().zip(self.y.iter().copied()).collect();
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        (self.t, self.y) = pairs.into_iter().unzip();
+    }
+
     /// The samples with `start <= t < end`, as slices.
     pub fn window(&self, start: f64, end: f64) -> (&[f64], &[f64]) {
         let a = self.t.partition_point(|&x| x < start);
@@ -174,8 +186,19 @@ pub fn read_log(
             lost,
         });
     }
+    let mut joints = sink.joints;
+    for log in joints.values_mut() {
+        for s in [
+            &mut log.reference,
+            &mut log.shaped,
+            &mut log.link,
+            &mut log.position,
+        ] {
+            s.sort_by_time();
+        }
+    }
     Ok(Recording {
-        joints: sink.joints,
+        joints,
         truncation,
         malformed: sink.malformed,
         t0_ns: sink.t0_ns.unwrap_or(0),
@@ -317,6 +340,16 @@ mod tests {
         let err = read_log("x.mcap", &bytes[..40], JointFilter::All, &mut |_, _| {}).unwrap_err();
         assert!(matches!(err, IdentError::Empty { .. }), "{err}");
         assert!(err.to_string().contains("bytes lost"), "{err}");
+    }
+
+    #[test]
+    fn out_of_order_samples_are_sorted() {
+        let mut s = Series {
+            t: vec![0.0, 0.2, 0.1],
+            y: vec![1.0, 3.0, 2.0],
+        };
+        s.sort_by_time();
+        assert_eq!((s.t, s.y), (vec![0.0, 0.1, 0.2], vec![1.0, 2.0, 3.0]));
     }
 
     #[test]

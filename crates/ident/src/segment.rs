@@ -45,6 +45,9 @@ pub struct Window {
     pub end: f64,
     /// The commanded angle during the window (rad): the equilibrium.
     pub level: f64,
+    /// When the command started moving toward `level` (s): the start of a forced-response fit.
+    /// Equal to `start` for free windows.
+    pub move_start: f64,
 }
 
 /// A candidate that was not fitted, and why.
@@ -88,7 +91,9 @@ pub fn find_segments(command: &Series, response: &Series) -> (Vec<Window>, Vec<R
     }
     let noise = noise_level(&response.y);
     let threshold = ACTIVE_NOISE * noise.max(1e-9);
+    let mut previous_end = command.t[0];
     for stretch in constant_stretches(command, response.t[response.len() - 1]) {
+        let move_start = std::mem::replace(&mut previous_end, stretch.end);
         let start = if stretch.after_move {
             stretch.start + SETTLE_SKIP
         } else {
@@ -98,14 +103,12 @@ pub fn find_segments(command: &Series, response: &Series) -> (Vec<Window>, Vec<R
         let mut forced_seen = false;
         for (k, &(a, b)) in runs.iter().enumerate() {
             let forced = stretch.after_move && k == 0 && a <= start + BLOCK;
-            let (experiment, from) = if forced {
+            let (experiment, from, moved) = if forced {
                 forced_seen = true;
-                (Experiment::Forced, start)
+                (Experiment::Forced, start, move_start)
             } else {
-                (
-                    Experiment::Free,
-                    release_time(response, a, b, stretch.level, 3.0 * noise),
-                )
+                let at = release_time(response, a, b, stretch.level, 3.0 * noise);
+                (Experiment::Free, at, at)
             };
             let end = b.min(from + MAX_DURATION);
             let w = Window {
@@ -113,6 +116,7 @@ pub fn find_segments(command: &Series, response: &Series) -> (Vec<Window>, Vec<R
                 start: from,
                 end,
                 level: stretch.level,
+                move_start: moved,
             };
             match check(response, &w) {
                 Ok(()) => windows.push(w),

@@ -68,8 +68,10 @@ impl Ringing {
 }
 
 /// A run of commanded steps through the 2nd-order plant `(wn, zeta)`: `steps` are `(time s,
-/// target rad)` from rest at 0; the link is the exact superposed step responses plus white noise
-/// of `noise` rad std. Returns `(t, command, link)` sampled at `rate` Hz for `duration` s.
+/// target rad)`, in time order, from rest at 0; the link is the exact superposed step responses
+/// plus white noise of `noise` rad std. Returns `(t, command, link)` sampled at `rate` Hz for
+/// `duration` s. Steps whose ringing has decayed below 1e-17 are skipped, so hour-long runs are
+/// cheap.
 pub fn step_train(
     wn: f64,
     zeta: f64,
@@ -82,22 +84,34 @@ pub fn step_train(
     let n = (duration * rate).round() as usize;
     let wd = wn * (1.0 - zeta * zeta).sqrt();
     let s = zeta * wn;
+    let horizon = 40.0 / s;
     let mut g = Gaussian::new(seed);
     let t: Vec<f64> = (0..n).map(|k| k as f64 / rate).collect();
     let mut command = vec![0.0; n];
     let mut link = vec![0.0; n];
+    // Step sizes, and the index of the oldest step still ringing.
+    let sizes: Vec<f64> = steps
+        .iter()
+        .scan(0.0, |prev, &(_, target)| {
+            let d = target - *prev;
+            *prev = target;
+            Some(d)
+        })
+        .collect();
+    let mut oldest = 0;
     for (k, &tk) in t.iter().enumerate() {
-        let mut prev = 0.0;
-        for &(ts, target) in steps {
-            if tk >= ts {
-                let tau = tk - ts;
-                let step = 1.0 - (-s * tau).exp() * ((wd * tau).cos() + s / wd * (wd * tau).sin());
-                link[k] += (target - prev) * step;
-                command[k] = target;
-            }
-            prev = target;
+        while oldest < steps.len() && tk - steps[oldest].0 > horizon {
+            oldest += 1;
         }
-        link[k] += noise * g.next();
+        let active = steps.partition_point(|st| st.0 <= tk);
+        command[k] = if active > 0 { steps[active - 1].1 } else { 0.0 };
+        // y = target - sum of each step's decaying part.
+        let mut ringing = 0.0;
+        for i in oldest..active {
+            let tau = tk - steps[i].0;
+            ringing += sizes[i] * (-s * tau).exp() * ((wd * tau).cos() + s / wd * (wd * tau).sin());
+        }
+        link[k] = command[k] - ringing + noise * g.next();
     }
     (t, command, link)
 }

@@ -146,3 +146,17 @@ fn the_papers_method_runs_on_the_same_log() {
     assert!(id.wn_ci95.is_some());
     assert!((id.wn / WN - 1.0).abs() < 0.02, "{}", id.wn);
 }
+
+#[test]
+fn the_forced_response_fit_reports_the_servo_delay() {
+    // step_train steps exactly at a sample; read back, the command is interpolated linearly
+    // between samples, so the step seems to ramp over one sample (5 ms at 200 Hz): its centre,
+    // half a sample late, is the delay found.
+    let id = identify(&read(&log(true, false)), None, Method::Response).unwrap();
+    assert_eq!(id.segments.len(), 5, "{:?}", id.rejected);
+    for s in &id.segments {
+        let [d, sd] = s.delay.unwrap();
+        assert!((d - 0.0025).abs() < 5e-4 && sd < 1e-3, "{d} +- {sd}");
+    }
+    assert!((id.wn / WN - 1.0).abs() < 0.002, "{}", id.wn);
+}

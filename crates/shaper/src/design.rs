@@ -103,8 +103,9 @@ impl ShaperType {
     /// Design for the mode `wn` (rad/s), `zeta`, with vibration tolerance `vtol` (used by the EI
     /// family only; the others accept and ignore any valid value).
     ///
-    /// `vtol` must lie in `(0, 1)`; above zero damping the EI fit is valid for `vtol <= 0.1` and
-    /// the 2- and 3-hump fits exist only for 0.05.
+    /// `vtol` must lie in `(0, 1)`; above zero damping the EI fit is valid for `vtol <= 0.1` (its
+    /// `V` at the design point is within 0.005 of `vtol` for `0.02 <= vtol <= 0.1`, within 0.008
+    /// below) and the 2- and 3-hump fits exist only for 0.05.
     pub fn design_with_tolerance(
         self,
         wn: f64,

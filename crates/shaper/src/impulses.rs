@@ -190,8 +190,13 @@ impl Impulses {
     /// natural frequency `w` (rad/s) and damping `zeta`: REFERENCE section 2's formula.
     pub fn residual_vibration(&self, w: f64, zeta: f64) -> Result<f64, ShaperError> {
         check_mode(w, zeta)?;
+        Ok(self.residual_checked(w, zeta))
+    }
+
+    /// V for a mode the caller has validated (finite `w > 0`, `0 <= zeta < 1`).
+    pub(crate) fn residual_checked(&self, w: f64, zeta: f64) -> f64 {
         let ((c, s), _) = vibration_vector(self.pairs(), self.duration(), w, zeta);
-        Ok(sqrt(c * c + s * s))
+        sqrt(c * c + s * s)
     }
 
     /// `dV/dw` at `w` (per rad/s). At a zero of `V`, where `V` has a corner, this is the slope of

@@ -4,6 +4,7 @@
 use libm::{cos, exp, sin, sqrt};
 
 use crate::error::{check_damping, check_frequency, ShaperError};
+use crate::impulses::Impulses;
 
 /// An underdamped (or undamped) second-order mode with unit DC gain: the arm's elastic mount.
 ///
@@ -76,6 +77,12 @@ impl SecondOrder {
         }
         let wd = self.wd();
         self.wn * self.wn / wd * exp(-self.sigma() * t) * sin(wd * t)
+    }
+
+    /// Residual vibration `V` that `impulses` leave on this mode (fraction of the unshaped one).
+    pub fn residual_vibration(&self, impulses: &Impulses) -> f64 {
+        // The mode was validated by the constructor.
+        impulses.residual_checked(self.wn, self.zeta)
     }
 
     /// The exact discrete-time equivalent for a fixed time step `dt` (s), starting at rest at 0.

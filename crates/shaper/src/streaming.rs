@@ -56,13 +56,14 @@ pub const MAX_LAYERS: usize = 4;
 /// Taps of one sampled design: two per impulse at most.
 const MAX_TAPS: usize = 2 * MAX_IMPULSES;
 
-/// Buffer length (f64 slots) a design of `duration` seconds needs at `rate` Hz: two rings (the
-/// references and their running sums) of the longest delay plus the split's second sample plus the
-/// present one. 20 004 covers ZVDDD or 3-hump EI for a 0.2 Hz mode at 1 kHz.
+/// Buffer length (f64 slots) a design of `duration` seconds needs at `rate` Hz: rings of the
+/// longest delay plus the split's second sample plus the present one, for the references (written
+/// twice, so that reading a delay never wraps) and their running sums. 30 006 covers ZVDDD or
+/// 3-hump EI for a 0.2 Hz mode at 1 kHz.
 pub fn buffer_len(duration: f64, rate: f64) -> usize {
     let d = duration * rate;
     if d.is_finite() && d >= 0.0 && d < (usize::MAX / 4) as f64 {
-        2 * (libm::ceil(d) as usize + 2)
+        3 * (libm::ceil(d) as usize + 2)
     } else {
         usize::MAX
     }
@@ -225,7 +226,8 @@ pub enum Change {
 #[derive(Debug, Clone)]
 pub struct StreamingShaper<B> {
     buf: B,
-    /// Slots per ring (half the buffer).
+    /// Slots per ring (a third of the buffer): `[0, 2 ring)` holds the references twice over,
+    /// `[2 ring, 3 ring)` their running sums.
     ring: usize,
     /// Index in each ring of the newest sample.
     head: usize,
@@ -233,8 +235,13 @@ pub struct StreamingShaper<B> {
     now: u64,
     /// The newest reference.
     last: f64,
-    /// The running sum of the references up to the newest.
+    /// The running sum of the references up to the newest, kept while a hand-over is under way
+    /// (restarted at 0 by the first change after a quiet spell).
     sum: f64,
+    /// The last sample of the hand-overs under way.
+    blend_until: u64,
+    /// From this sample on the single-design fast path applies (`u64::MAX` while designs overlap).
+    steady_from: u64,
     /// Samples during which the reference has not changed.
     quiet: u64,
     rate: f64,
@@ -265,13 +272,15 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
             s_before: 0.0,
             offset: 0.0,
         };
-        Ok(StreamingShaper {
+        let mut shaper = StreamingShaper {
             buf,
-            ring: len / 2,
+            ring: len / 3,
             head: 0,
             now: 0,
             last: 0.0,
             sum: 0.0,
+            blend_until: 0,
+            steady_from: u64::MAX,
             quiet: u64::MAX,
             rate,
             split,
@@ -281,7 +290,9 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
             layers: [layer; MAX_LAYERS],
             count: 1,
             deferred: false,
-        })
+        };
+        shaper.update_steady_from();
+        Ok(shaper)
     }
 
     /// Start over at rest at `value` (the present position): drops every draining design, and the
@@ -289,6 +300,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
     pub fn reset(&mut self, value: f64) {
         let value = if value.is_finite() { value } else { 0.0 };
         self.sum = 0.0;
+        self.blend_until = 0;
         self.layers[0] = Layer {
             taps: self.target(),
             start: self.now + 1,
@@ -301,6 +313,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
         self.deferred = false;
         self.last = value;
         self.quiet = u64::MAX;
+        self.update_steady_from();
     }
 
     /// Shape one sample of the reference (rad); returns the shaped command (rad).
@@ -321,12 +334,11 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
             self.head + 1
         };
         self.now += 1;
-        let prev_sum = self.sum;
-        self.sum += x;
+        let head = self.head;
         {
             let buf = self.buf.as_mut();
-            buf[self.head] = x;
-            buf[ring + self.head] = self.sum;
+            buf[head] = x;
+            buf[ring + head] = x;
         }
         self.quiet = if x == self.last {
             self.quiet.saturating_add(1)
@@ -334,36 +346,71 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
             0
         };
         self.last = x;
-        let now = self.now;
-
-        // A layer whose hand-over completes now: fix its offset, v(p) = x[p] - offset from here on.
-        for layer in &mut self.layers[..self.count] {
-            if layer.blend > 1 && layer.full() == now {
-                let l = layer.blend as f64;
-                let v = (l * x - layer.x_before - (prev_sum - layer.s_before)) / l;
-                layer.offset = x - v;
-            }
+        if self.now >= self.steady_from {
+            self.steady(x)
+        } else {
+            self.changing(x)
         }
+    }
 
-        if self.is_settled() {
-            // Every tap reads the same value, which the unit-sum shaper passes exactly.
+    /// One design, every tap reading whole increments: `y = sum w x[n - d] + offset (1 - sum w)`.
+    #[inline]
+    fn steady(&self, x: f64) -> f64 {
+        let first = &self.layers[0];
+        let taps = &first.taps;
+        if self.quiet >= taps.max_delay as u64 {
+            // Settled: every tap reads the same value, which the unit-sum shaper passes exactly.
             return x;
         }
-        let first = &self.layers[0];
-        if self.count == 1 && now >= first.full() + first.taps.max_delay as u64 {
-            // Steady state: one design, every tap reading whole increments.
-            let (taps, head, buf) = (&first.taps, self.head, self.buf.as_ref());
-            let mut acc = 0.0;
-            for i in 0..taps.len {
-                let d = taps.delay[i];
-                let idx = if head >= d { head - d } else { head + ring - d };
-                acc += taps.weight[i] * buf[idx];
+        // The mirrored ring read as one slice: `buf[end]` is the newest sample, `buf[end - d]`
+        // the one d samples ago.
+        let buf = &self.buf.as_ref()[self.head + 1..self.head + self.ring + 1];
+        let end = self.ring - 1;
+        let (w, d) = (&taps.weight[..taps.len], &taps.delay[..taps.len]);
+        // Two accumulators halve the chain of dependent additions.
+        let (mut a0, mut a1) = (0.0, 0.0);
+        let (mut wc, mut dc) = (w.chunks_exact(2), d.chunks_exact(2));
+        for (wp, dp) in (&mut wc).zip(&mut dc) {
+            a0 += wp[0] * buf[end - dp[0]];
+            a1 += wp[1] * buf[end - dp[1]];
+        }
+        for (w, d) in wc.remainder().iter().zip(dc.remainder()) {
+            a0 += w * buf[end - d];
+        }
+        a0 + a1 + first.offset * (1.0 - taps.sum)
+    }
+
+    /// A step while designs overlap or a hand-over is under way (or just after a reset).
+    fn changing(&mut self, x: f64) -> f64 {
+        let now = self.now;
+        if now <= self.blend_until {
+            // The running sums are read only inside a hand-over.
+            let prev_sum = self.sum;
+            self.sum += x;
+            let slot = 2 * self.ring + self.head;
+            self.buf.as_mut()[slot] = self.sum;
+            // A layer whose hand-over completes now: fix its offset, v(p) = x[p] - offset on.
+            for layer in &mut self.layers[..self.count] {
+                if layer.blend > 1 && layer.full() == now {
+                    let l = layer.blend as f64;
+                    let v = (l * x - layer.x_before - (prev_sum - layer.s_before)) / l;
+                    layer.offset = x - v;
+                }
             }
-            return acc + first.offset * (1.0 - taps.sum);
         }
         let y = self.general();
         self.fold();
         y
+    }
+
+    /// Recompute when the steady path applies: one layer, fully handed over, every tap past it.
+    fn update_steady_from(&mut self) {
+        let first = &self.layers[0];
+        self.steady_from = if self.count == 1 {
+            first.full() + first.taps.max_delay as u64
+        } else {
+            u64::MAX
+        };
     }
 
     /// The output while designs overlap or a hand-over is under way.
@@ -376,8 +423,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
                 Some(p) if p >= layer.start => p,
                 _ => return 0.0,
             };
-            let idx = if head >= d { head - d } else { head + ring - d };
-            let xp = buf[idx];
+            let xp = buf[head + ring - d];
             if p >= layer.full() {
                 return xp - layer.offset;
             }
@@ -385,7 +431,14 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
             let s_prev = if p == layer.start {
                 layer.s_before
             } else {
-                buf[ring + if idx == 0 { ring - 1 } else { idx - 1 }]
+                // S[p - 1], d + 1 samples ago in the ring of sums.
+                let back = d + 1;
+                buf[2 * ring
+                    + if head >= back {
+                        head - back
+                    } else {
+                        head + ring - back
+                    }]
             };
             let l = layer.blend as f64;
             (((p - layer.start + 1) as f64) * xp - layer.x_before - (s_prev - layer.s_before)) / l
@@ -417,6 +470,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
                 // making the next layer's offset the new base (the base is layers[0].offset).
                 self.layers.copy_within(1..self.count, 0);
                 self.count -= 1;
+                self.update_steady_from();
                 if self.deferred {
                     self.deferred = false;
                     self.change();
@@ -441,9 +495,12 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
         if self.layers[n - 1].start > self.now {
             // The newest layer has not shaped a sample yet: replace it in place.
             if n > 1 {
-                self.layers[n - 1].blend = self.layers[n - 2].taps.blend_to(&target);
+                let blend = self.layers[n - 2].taps.blend_to(&target);
+                self.layers[n - 1].blend = blend;
+                self.blend_until = self.blend_until.max(self.layers[n - 1].full());
             }
             self.layers[n - 1].taps = target;
+            self.update_steady_from();
             self.deferred = false;
             return Change::Applied;
         }
@@ -456,6 +513,9 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
             return Change::Deferred;
         }
         let blend = self.layers[n - 1].taps.blend_to(&target);
+        if self.now >= self.blend_until {
+            self.sum = 0.0; // no hand-over under way: restart the running sums
+        }
         let (x, s) = (self.last, self.sum);
         self.layers[n] = Layer {
             taps: target,
@@ -465,7 +525,9 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
             s_before: s,
             offset: x,
         };
+        self.blend_until = self.blend_until.max(self.layers[n].full());
         self.count += 1;
+        self.update_steady_from();
         self.deferred = false;
         Change::Applied
     }

@@ -1,7 +1,9 @@
 //! Designs against the paper, REFERENCE's computed tables and the closed forms.
 
 use proptest::prelude::*;
-use shaper::{band, sensitivity_curve, Impulses, ShaperError, ShaperType, DEFAULT_VTOL};
+use shaper::{
+    band, sensitivity_curve, Impulses, SecondOrder, ShaperError, ShaperType, DEFAULT_VTOL,
+};
 
 fn wd(wn: f64, zeta: f64) -> f64 {
     wn * (1.0 - zeta * zeta).sqrt()
@@ -249,7 +251,7 @@ fn periods(kind: ShaperType) -> Option<f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig::with_cases(1024))]
 
     #[test]
     fn every_design_holds_its_promises(wn in 0.5f64..200.0, zeta in 0.0f64..0.5, k in 0usize..9) {
@@ -300,6 +302,15 @@ proptest! {
         if kind == ShaperType::Zv {
             prop_assert!(imp.residual_derivative(wn, zeta).unwrap() * wn > 0.1);
         }
+    }
+
+    #[test]
+    fn damped_ei_fit_meets_its_tolerance(wn in 0.5f64..200.0, zeta in 0.0f64..=0.3, vtol in 0.02f64..=0.1) {
+        let ei = ShaperType::Ei.design_with_tolerance(wn, zeta, vtol).unwrap();
+        let v = ei.residual_vibration(wn, zeta).unwrap();
+        prop_assert!((v - vtol).abs() <= 0.005, "zeta {zeta} vtol {vtol}: V {v}");
+        let mode = SecondOrder::new(wn, zeta).unwrap();
+        prop_assert!((mode.residual_vibration(&ei) - v).abs() < 1e-15);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use shaper::{
 const RATE: f64 = 1000.0;
 
 fn shaper(design: Impulses, split: Split) -> StreamingShaper<Vec<f64>> {
-    StreamingShaper::new(vec![0.0; 24_000], RATE, split, design).unwrap()
+    StreamingShaper::new(vec![0.0; 36_000], RATE, split, design).unwrap()
 }
 
 /// Minimum-jerk move of `distance` over `duration` starting at `t0`.
@@ -175,29 +175,29 @@ fn construction_is_validated() {
     assert!(matches!(
         StreamingShaper::new(vec![0.0; 100], RATE, Split::Linear, imp),
         Err(ShaperError::BufferTooShort {
-            needed: 1318,
+            needed: 1977,
             len: 100
         })
     ));
     assert!(matches!(
-        StreamingShaper::new(vec![0.0; 1400], 0.0, Split::Linear, imp),
+        StreamingShaper::new(vec![0.0; 2100], 0.0, Split::Linear, imp),
         Err(ShaperError::SampleRate { .. })
     ));
     let custom = Impulses::custom(&[0.5, 0.5], &[0.0, 0.1]).unwrap();
     assert!(matches!(
-        StreamingShaper::new(vec![0.0; 1400], RATE, Split::PoleMatched, custom),
+        StreamingShaper::new(vec![0.0; 2100], RATE, Split::PoleMatched, custom),
         Err(ShaperError::NoDesignMode)
     ));
     let fast = ShaperType::Zv.design(4000.0, 0.0).unwrap();
     assert!(matches!(
-        StreamingShaper::new(vec![0.0; 1400], RATE, Split::PoleMatched, fast),
+        StreamingShaper::new(vec![0.0; 2100], RATE, Split::PoleMatched, fast),
         Err(ShaperError::AboveNyquist { .. })
     ));
     // The shaper for a 0.2 Hz mode at 1 kHz: ZVDDD and 3-hump EI last 2 periods = 10 s.
     for kind in [ShaperType::Zvddd, ShaperType::ThreeHumpEi] {
         let slow = kind.design(core::f64::consts::TAU * 0.2, 0.05).unwrap();
         let len = shaper::buffer_len(slow.duration(), RATE);
-        assert!((19_800..=20_200).contains(&len), "{kind}: {len}");
+        assert!((29_700..=30_300).contains(&len), "{kind}: {len}");
         assert!(StreamingShaper::new(vec![0.0; len], RATE, Split::Linear, slow).is_ok());
         assert!(StreamingShaper::new(vec![0.0; len - 1], RATE, Split::Linear, slow).is_err());
     }
@@ -305,7 +305,7 @@ fn changes_beyond_the_layer_limit_are_deferred_not_dropped() {
         assert!(s.draining() < MAX_LAYERS);
     });
     assert!(outcomes.contains(&Change::Deferred), "{outcomes:?}");
-    assert!(dy <= 1.5 * dx, "output step {dy} vs {dx}");
+    assert!(dy <= dx, "output step {dy} vs {dx}");
     assert_eq!(end, 0.5);
     // The last request (9.62) wins once the deferred change is applied.
     assert!(residual < 0.005, "{residual}");

@@ -73,7 +73,15 @@ fn summary(origin: &str, cfg: &Config) -> String {
         );
     }
     let notes: Vec<String> = cfg.notes.iter().map(|n| n.note.to_string()).collect();
-    let _ = writeln!(s, "notes: {}", if notes.is_empty() { "none".into() } else { notes.join(", ") });
+    let _ = writeln!(
+        s,
+        "notes: {}",
+        if notes.is_empty() {
+            "none".into()
+        } else {
+            notes.join(", ")
+        }
+    );
     s
 }
 
@@ -85,7 +93,13 @@ mod tests {
     fn summary_names_every_joint_and_the_budget() {
         let s = summary("sim", &Config::builtin_sim());
         assert!(s.starts_with("sim: ok\n"), "{s}");
-        for name in ["shoulder (id 1)", "elbow (id 2)", "wrist (id 3)", "stick (id 4)", "zvd wn 9.62"] {
+        for name in [
+            "shoulder (id 1)",
+            "elbow (id 2)",
+            "wrist (id 3)",
+            "stick (id 4)",
+            "zvd wn 9.62",
+        ] {
             assert!(s.contains(name), "{name} missing: {s}");
         }
         assert!(s.contains("notes: 38, 42, 46, 49, 51"), "{s}");
@@ -98,6 +112,9 @@ mod tests {
         let file = dir.path().join("a.toml");
         std::fs::write(&file, "[bus]\nport = \"sim\"\nbogus = 1\n").unwrap();
         let e = check(&Args { file: file.clone() }).unwrap_err();
-        assert_eq!(e.to_string().split(": ").next().unwrap(), format!("{}:3:1", file.display()));
+        assert_eq!(
+            e.to_string().split(": ").next().unwrap(),
+            format!("{}:3:1", file.display())
+        );
     }
 }

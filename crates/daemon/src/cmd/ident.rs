@@ -35,7 +35,8 @@ struct FitArgs {
     #[arg(long, value_name = "NAME")]
     joint: Option<String>,
     /// Estimator: nls (least squares, default), logdec (the paper's two-peak method), refined
-    /// (log decrement over every cycle).
+    /// (log decrement over every cycle), response (forced moves fitted as the whole response to
+    /// the command, with the servo delay).
     #[arg(long, default_value = "nls", value_parser = parse_method)]
     method: Method,
     /// Print one JSON object on stdout instead of the table.
@@ -143,9 +144,9 @@ fn table(id: &Identification) -> String {
     };
     let _ = writeln!(
         s,
-        "joint {} ({source}), method {:?}, experiment {}",
+        "joint {} ({source}), method {}, experiment {}",
         id.joint,
-        id.method,
+        id.method.name(),
         id.experiment.name()
     );
     let _ = writeln!(
@@ -185,7 +186,7 @@ fn table(id: &Identification) -> String {
     for (i, g) in id.segments.iter().enumerate() {
         let _ = writeln!(
             s,
-            "  {:>2} {:<6} {:>8.2} {:>8.2} {:>9.4} {:<22} {:>7.4} {:<18}",
+            "  {:>2} {:<6} {:>8.2} {:>8.2} {:>9.4} {:<22} {:>7.5} {:<20}",
             i + 1,
             g.experiment.name(),
             g.start,
@@ -193,7 +194,7 @@ fn table(id: &Identification) -> String {
             g.wn,
             ci(g.wn_ci95, 4),
             g.zeta,
-            ci(g.zeta_ci95, 4)
+            ci(g.zeta_ci95, 5)
         );
     }
     if !id.rejected.is_empty() {

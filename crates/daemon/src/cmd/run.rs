@@ -153,7 +153,7 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
     let j = &r.jitter;
     eprintln!(
         "loop: {} ticks in {:.1} s, {} overruns; wake-up jitter p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; \
-         bus errors {}, timeouts {}; OSC received {}, rejected {}",
+         bus errors {}, timeouts {}; OSC received {}, rejected {}; logger CPU {:.1} % of a core",
         r.ticks,
         f.ran_for.as_secs_f64(),
         r.overruns,
@@ -164,7 +164,8 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
         r.bus_errors,
         r.timeouts,
         f.osc.received,
-        f.osc.rejected
+        f.osc.rejected,
+        100.0 * f.logger_cpu_s / f.ran_for.as_secs_f64().max(1e-9)
     );
     for p in &f.logs {
         eprintln!("log: {}", p.display());
@@ -182,6 +183,7 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
             "timeouts": r.timeouts,
             "osc_received": f.osc.received,
             "osc_rejected": f.osc.rejected,
+            "logger_cpu_s": f.logger_cpu_s,
             "logs": f.logs,
         });
         std::fs::write(path, serde_json::to_string_pretty(&v)?)?;

@@ -1,12 +1,89 @@
-//! `thirdarm sim`.
+//! `thirdarm sim`: serve simulated MX-64(2.0) servos on a pseudo-terminal symlinked at a path,
+//! until SIGINT or SIGTERM, so that any Protocol 2.0 tool (this binary's `dxl`, the official
+//! SDK) can talk to them as if to a serial adapter.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use dynamixel::packet::MAX_ID;
+use dynamixel::sim::{PtySim, SimServoConfig};
 
 use crate::cli::{CmdError, CmdResult};
 
 /// Arguments of `thirdarm sim`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Path of the symlink to the pty (a stale symlink there is replaced).
+    #[arg(long, value_name = "PATH")]
+    link: PathBuf,
+    /// IDs of the simulated servos, comma-separated.
+    #[arg(
+        long,
+        value_name = "IDS",
+        value_delimiter = ',',
+        default_value = "1,2,3,4"
+    )]
+    servos: Vec<u16>,
+    /// Baud rate the bus time is accounted at (bits/s).
+    #[arg(long, value_name = "B", default_value_t = 1_000_000)]
+    baud: u32,
+}
+
+/// Check the servo list: IDs in 0..=252, no duplicates, at least one.
+pub(crate) fn parse_ids(ids: &[u16]) -> Result<Vec<u8>, CmdError> {
+    let mut out: Vec<u8> = Vec::with_capacity(ids.len());
+    for &id in ids {
+        let id8 = u8::try_from(id).ok().filter(|&i| i <= MAX_ID);
+        let Some(id8) = id8 else {
+            return Err(CmdError::Invalid(format!(
+                "servo id {id} is outside 0..={MAX_ID}"
+            )));
+        };
+        if out.contains(&id8) {
+            return Err(CmdError::Invalid(format!("servo id {id} is listed twice")));
+        }
+        out.push(id8);
+    }
+    if out.is_empty() {
+        return Err(CmdError::Invalid("--servos lists no id".into()));
+    }
+    Ok(out)
+}
+
+/// Check a baud rate: 1 bit/s up to the MX-64(2.0)'s fastest, 4.5 Mbps.
+pub(crate) fn check_baud(baud: u32) -> Result<u32, CmdError> {
+    if (1..=4_500_000).contains(&baud) {
+        Ok(baud)
+    } else {
+        Err(CmdError::Invalid(format!(
+            "--baud {baud} is outside 1..=4500000"
+        )))
+    }
+}
 
 /// Run `thirdarm sim`.
-pub fn run(_args: Args) -> CmdResult {
-    Err(CmdError::Invalid("`thirdarm sim` is not available in this build yet".into()))
+pub fn run(args: Args) -> CmdResult {
+    let ids = parse_ids(&args.servos)?;
+    let baud = check_baud(args.baud)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let servos = ids.iter().map(|&id| SimServoConfig::mx64(id)).collect();
+    let handle = PtySim::spawn(&args.link, servos, baud, Vec::new())
+        .map_err(|e| anyhow::anyhow!("cannot serve a pty at {}: {e}", args.link.display()))?;
+    let list: Vec<String> = ids.iter().map(u8::to_string).collect();
+    println!("{}", handle.path().display());
+    eprintln!(
+        "serving {} simulated MX-64(2.0) (ids {}) at {baud} baud; SIGINT or SIGTERM stops",
+        ids.len(),
+        list.join(",")
+    );
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    handle.shutdown();
+    Ok(())
 }

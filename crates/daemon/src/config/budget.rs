@@ -65,9 +65,8 @@ impl BusLoad {
         let byte_us = BITS_PER_BYTE * 1e6 / f64::from(self.baud);
         let n = f64::from(self.servos);
         let write_us = (14.0 + 5.0 * n) * byte_us;
-        let reply_us = f64::from(self.return_delay_us)
-            + TURNAROUND_US
-            + f64::from(11 + STATE_BYTES) * byte_us;
+        let reply_us =
+            f64::from(self.return_delay_us) + TURNAROUND_US + f64::from(11 + STATE_BYTES) * byte_us;
         let read_us = (14.0 + n) * byte_us + n * reply_us + f64::from(self.usb_allowance_us);
         let mean_us = write_us + read_us * f64::from(self.state_hz) / f64::from(self.rate_hz);
         let tick_us = 1e6 / f64::from(self.rate_hz);
@@ -95,19 +94,39 @@ impl BusLoad {
         {
             fixes.push(format!("raise bus.baud to {baud}"));
         }
-        if let Some(state_hz) = divisors_desc(self.rate_hz)
-            .find(|&s| s < self.state_hz && BusLoad { state_hz: s, ..*self }.budget().fits())
-        {
+        if let Some(state_hz) = divisors_desc(self.rate_hz).find(|&s| {
+            s < self.state_hz
+                && BusLoad {
+                    state_hz: s,
+                    ..*self
+                }
+                .budget()
+                .fits()
+        }) {
             fixes.push(format!("lower loop.state_hz to {state_hz}"));
         }
-        if self.return_delay_us > 0 && (BusLoad { return_delay_us: 0, ..*self }).budget().fits() {
-            fixes.push("set bus.return_delay_us = 0 (and the servos' Return Delay Time, address 9)".into());
+        if self.return_delay_us > 0
+            && (BusLoad {
+                return_delay_us: 0,
+                ..*self
+            })
+            .budget()
+            .fits()
+        {
+            fixes.push(
+                "set bus.return_delay_us = 0 (and the servos' Return Delay Time, address 9)".into(),
+            );
         }
         if let Some(rate_hz) = (1..self.rate_hz).rev().find(|&r| {
             r % 10 == 0
                 && self.state_hz <= r
                 && r % self.state_hz == 0
-                && BusLoad { rate_hz: r, ..*self }.budget().fits()
+                && BusLoad {
+                    rate_hz: r,
+                    ..*self
+                }
+                .budget()
+                .fits()
         }) {
             fixes.push(format!("lower loop.rate_hz to {rate_hz}"));
         }
@@ -117,10 +136,11 @@ impl BusLoad {
             fixes.join(", or ")
         };
         Some(format!(
-            "the bus cannot carry this load: {n} servos at {baud} baud need {mean:.0} us per {tick:.0} us \
-             tick on average (sync write {w:.0} us every tick + sync read {r:.0} us at {s} Hz), over the \
+            "the bus cannot carry this load: with {n} servo{plural} at {baud} baud it is busy {mean:.0} us of \
+             each {tick:.0} us tick on average (sync write {w:.0} us every tick + sync read {r:.0} us at {s} Hz), over the \
              {pct:.0} % budget of {allowed:.0} us; {fixes}",
             n = self.servos,
+            plural = if self.servos == 1 { "" } else { "s" },
             baud = self.baud,
             mean = b.mean_us,
             tick = b.tick_us,
@@ -175,14 +195,21 @@ mod tests {
         let advice = every_tick.advice().unwrap();
         assert!(advice.contains("raise bus.baud to"), "{advice}");
         assert!(advice.contains("lower loop.state_hz to"), "{advice}");
-        let slower = BusLoad { state_hz: 200, ..every_tick };
+        let slower = BusLoad {
+            state_hz: 200,
+            ..every_tick
+        };
         assert!(slower.budget().fits());
         assert_eq!(slower.advice(), None);
     }
 
     #[test]
     fn advised_fixes_do_fit() {
-        let load = BusLoad { return_delay_us: 500, state_hz: 500, ..four_servos(1_000_000) };
+        let load = BusLoad {
+            return_delay_us: 500,
+            state_hz: 500,
+            ..four_servos(1_000_000)
+        };
         let advice = load.advice().unwrap();
         let state_hz: u32 = advice
             .split("lower loop.state_hz to ")
@@ -191,6 +218,14 @@ mod tests {
             .and_then(|s| s.parse().ok())
             .unwrap();
         assert!(BusLoad { state_hz, ..load }.budget().fits());
-        assert!(!BusLoad { state_hz: state_hz + 1, ..load }.budget().fits() || 1000 % (state_hz + 1) != 0);
+        assert!(
+            !BusLoad {
+                state_hz: state_hz + 1,
+                ..load
+            }
+            .budget()
+            .fits()
+                || 1000 % (state_hz + 1) != 0
+        );
     }
 }

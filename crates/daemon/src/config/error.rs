@@ -19,7 +19,12 @@ pub struct ConfigError {
 
 impl ConfigError {
     /// An error at byte range `span` of `text`.
-    pub(crate) fn at(origin: &str, text: &str, span: Range<usize>, message: impl Into<String>) -> Self {
+    pub(crate) fn at(
+        origin: &str,
+        text: &str,
+        span: Range<usize>,
+        message: impl Into<String>,
+    ) -> Self {
         let (line, col) = line_col(text, span.start);
         ConfigError {
             origin: origin.to_owned(),

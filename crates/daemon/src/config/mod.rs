@@ -2,7 +2,7 @@
 //!
 //! Every key is checked (unknown keys are errors), every value range-checked, and every error
 //! points at the offending value as `file:line:col: message`, naming the allowed range or the fix.
-//! The file layer ([`raw`]) keeps spans; the validated [`Config`] has plain fields in the units of
+//! The file layer (`raw`) keeps spans; the validated [`Config`] has plain fields in the units of
 //! the whole project (rad, rad/s, s unless a field's name says otherwise: `_hz`, `_ms`, `_us`).
 
 mod budget;
@@ -18,8 +18,8 @@ use serde::Serialize;
 
 pub use budget::{BusBudget, BusLoad, BUDGET_FRACTION, SERVO_BAUDS, STATE_BYTES, TURNAROUND_US};
 pub use error::ConfigError;
-pub use shaping::{design, uses_vtol, ParamError, WN_MAX, WN_MIN};
 pub use shaper::{Impulses, ShaperType, DEFAULT_VTOL};
+pub use shaping::{design, uses_vtol, ParamError, WN_MAX, WN_MIN};
 
 /// Most joints a config may have, so that the control thread can keep per-joint state in
 /// fixed-size arrays.
@@ -245,8 +245,9 @@ impl Config {
     /// Read and validate a config file; errors are `path:line:col: message`.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError::whole_file(&origin, format!("cannot read the config: {e}")))?;
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            ConfigError::whole_file(&origin, format!("cannot read the config: {e}"))
+        })?;
         Config::parse(&text, &origin)
     }
 
@@ -267,7 +268,10 @@ impl Config {
 
     /// The joint called `name`.
     pub fn joint_index(&self, name: &str) -> Option<JointIndex> {
-        self.joints.iter().position(|j| j.name == name).map(JointIndex::new)
+        self.joints
+            .iter()
+            .position(|j| j.name == name)
+            .map(JointIndex::new)
     }
 
     /// The joint at `index`.
@@ -277,7 +281,10 @@ impl Config {
 
     /// The mapping of MIDI note `note`.
     pub fn note_index(&self, note: u8) -> Option<NoteIndex> {
-        self.notes.iter().position(|n| n.note == note).map(|i| NoteIndex(i as u8))
+        self.notes
+            .iter()
+            .position(|n| n.note == note)
+            .map(|i| NoteIndex(i as u8))
     }
 
     /// The bus load this config puts on the bus, for the budget check and the control thread's

@@ -40,12 +40,15 @@ pub fn design(kind: ShaperType, wn: f64, zeta: f64, vtol: f64) -> Result<Impulse
             "shaper wn = {wn} rad/s is out of range: allowed [{WN_MIN}, {WN_MAX}] rad/s"
         )));
     }
-    kind.design_with_tolerance(wn, zeta, vtol).map_err(|e| match e {
-        ShaperError::Damping { .. } => ParamError::Zeta(format!("shaper {e}")),
-        ShaperError::Tolerance { .. } => ParamError::Vtol(format!("shaper {e}")),
-        // Frequency errors are caught above; anything else is the design's own failure.
-        _ => ParamError::Wn(format!("shaper {kind} at wn = {wn} rad/s, zeta = {zeta}: {e}")),
-    })
+    kind.design_with_tolerance(wn, zeta, vtol)
+        .map_err(|e| match e {
+            ShaperError::Damping { .. } => ParamError::Zeta(format!("shaper {e}")),
+            ShaperError::Tolerance { .. } => ParamError::Vtol(format!("shaper {e}")),
+            // Frequency errors are caught above; anything else is the design's own failure.
+            _ => ParamError::Wn(format!(
+                "shaper {kind} at wn = {wn} rad/s, zeta = {zeta}: {e}"
+            )),
+        })
 }
 
 /// Whether the design takes a vibration tolerance (`vtol`).
@@ -54,7 +57,10 @@ pub fn uses_vtol(kind: ShaperType) -> bool {
 }
 
 /// Serialise a shaper type by its name (the `shaper` crate is `no_std` and has no serde).
-pub(crate) fn serialize_kind<S: serde::Serializer>(kind: &ShaperType, s: S) -> Result<S::Ok, S::Error> {
+pub(crate) fn serialize_kind<S: serde::Serializer>(
+    kind: &ShaperType,
+    s: S,
+) -> Result<S::Ok, S::Error> {
     s.serialize_str(kind.name())
 }
 
@@ -65,10 +71,22 @@ mod tests {
     #[test]
     fn each_bad_parameter_is_blamed_on_its_key() {
         assert!(design(ShaperType::Zvd, 9.62, 0.1, 0.05).is_ok());
-        assert!(matches!(design(ShaperType::Zvd, f64::NAN, 0.1, 0.05), Err(ParamError::Wn(_))));
-        assert!(matches!(design(ShaperType::Zvd, 0.1, 0.1, 0.05), Err(ParamError::Wn(_))));
-        assert!(matches!(design(ShaperType::Zvd, 9.62, 1.0, 0.05), Err(ParamError::Zeta(_))));
-        assert!(matches!(design(ShaperType::Ei, 9.62, 0.1, 0.0), Err(ParamError::Vtol(_))));
+        assert!(matches!(
+            design(ShaperType::Zvd, f64::NAN, 0.1, 0.05),
+            Err(ParamError::Wn(_))
+        ));
+        assert!(matches!(
+            design(ShaperType::Zvd, 0.1, 0.1, 0.05),
+            Err(ParamError::Wn(_))
+        ));
+        assert!(matches!(
+            design(ShaperType::Zvd, 9.62, 1.0, 0.05),
+            Err(ParamError::Zeta(_))
+        ));
+        assert!(matches!(
+            design(ShaperType::Ei, 9.62, 0.1, 0.0),
+            Err(ParamError::Vtol(_))
+        ));
         let m = design(ShaperType::Ei, 9.62, 0.5, 0.05).unwrap_err();
         assert!(m.message().contains("zeta = 0.5"), "{m:?}");
     }

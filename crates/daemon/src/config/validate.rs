@@ -8,14 +8,22 @@ use std::path::PathBuf;
 
 use super::raw::{RawConfig, RawJoint, RawNote, RawShaper, S};
 use super::shaping::{design, uses_vtol, ParamError};
-use shaper::{ShaperType, DEFAULT_VTOL};
 use super::{
     BusConfig, BusPort, Config, ConfigError, Joint, JointIndex, LogConfig, LoopConfig, Note,
     OscConfig, SafetyConfig, ShaperConfig, SimConfig, Strike, MAX_JOINTS, SERVO_BAUDS,
 };
+use shaper::{ShaperType, DEFAULT_VTOL};
 
 /// Joint names that would read like the fixed parts of the OSC address space.
-const RESERVED_NAMES: [&str; 7] = ["shaper", "note", "torque", "stop", "home", "condition", "error"];
+const RESERVED_NAMES: [&str; 7] = [
+    "shaper",
+    "note",
+    "torque",
+    "stop",
+    "home",
+    "condition",
+    "error",
+];
 /// Fastest a joint may be asked to ramp: the MX-64(2.0)'s velocity limit, 435 x 0.229 rpm (rad/s).
 const MAX_JOINT_VELOCITY: f64 = 10.4;
 
@@ -61,16 +69,30 @@ impl Ctx<'_> {
         if !range.contains(&v) {
             return Err(self.err(
                 span,
-                format!("{key} = {v}{unit} is out of range: allowed {}..={}{unit}", range.start(), range.end()),
+                format!(
+                    "{key} = {v}{unit} is out of range: allowed {}..={}{unit}",
+                    range.start(),
+                    range.end()
+                ),
             ));
         }
         T::try_from(v).map_err(|_| self.err(span, format!("{key} = {v} does not fit")))
     }
 
     /// A finite number in `[lo, hi]`.
-    fn num(&self, key: &str, (v, span): (f64, Range<usize>), lo: f64, hi: f64, unit: &str) -> Result<f64> {
+    fn num(
+        &self,
+        key: &str,
+        (v, span): (f64, Range<usize>),
+        lo: f64,
+        hi: f64,
+        unit: &str,
+    ) -> Result<f64> {
         if !v.is_finite() || v < lo || v > hi {
-            return Err(self.err(span, format!("{key} = {v}{unit} is out of range: allowed [{lo}, {hi}]{unit}")));
+            return Err(self.err(
+                span,
+                format!("{key} = {v}{unit} is out of range: allowed [{lo}, {hi}]{unit}"),
+            ));
         }
         Ok(v)
     }
@@ -84,19 +106,36 @@ impl Ctx<'_> {
         let notes = self.notes(&raw.note, &joints)?;
         let sim = self.sim(&raw, &joints)?;
         let safety = self.safety(&raw, &control_loop)?;
-        let cfg = Config { bus, control_loop, osc, log, joints, notes, sim, safety };
+        let cfg = Config {
+            bus,
+            control_loop,
+            osc,
+            log,
+            joints,
+            notes,
+            sim,
+            safety,
+        };
         self.budget(&raw, &cfg)?;
         Ok(cfg)
     }
 
     fn bus(&self, raw: &RawConfig) -> Result<BusConfig> {
         let Some(bus) = &raw.bus else {
-            return Err(self.err(0..0, "missing [bus] table: add [bus] with port = \"/dev/ttyUSB0\" (or \"sim\")"));
+            return Err(self.err(
+                0..0,
+                "missing [bus] table: add [bus] with port = \"/dev/ttyUSB0\" (or \"sim\")",
+            ));
         };
         let t = bus.span();
         let b = bus.get_ref();
         let port = match b.port.get_ref().as_str() {
-            "" => return Err(self.err(b.port.span(), "bus.port is empty: give a serial device such as /dev/ttyUSB0, or \"sim\"")),
+            "" => {
+                return Err(self.err(
+                    b.port.span(),
+                    "bus.port is empty: give a serial device such as /dev/ttyUSB0, or \"sim\"",
+                ))
+            }
             "sim" => BusPort::Sim,
             p => BusPort::Device(PathBuf::from(p)),
         };
@@ -105,12 +144,28 @@ impl Ctx<'_> {
             self.err(baud_span, format!("bus.baud = {baud} is not a baud rate of the MX-64(2.0): use one of {SERVO_BAUDS:?}"))
         })?;
         let (rd, rd_span) = or_default(&b.return_delay_us, 500, &t);
-        let return_delay_us: u32 = self.int("bus.return_delay_us", (rd, rd_span.clone()), 0..=508, " us")?;
+        let return_delay_us: u32 =
+            self.int("bus.return_delay_us", (rd, rd_span.clone()), 0..=508, " us")?;
         if return_delay_us % 2 != 0 {
-            return Err(self.err(rd_span, format!("bus.return_delay_us = {rd} us is not a multiple of 2 us, the servos' unit")));
+            return Err(self.err(
+                rd_span,
+                format!(
+                    "bus.return_delay_us = {rd} us is not a multiple of 2 us, the servos' unit"
+                ),
+            ));
         }
-        let usb_allowance_us = self.int("bus.usb_allowance_us", or_default(&b.usb_allowance_us, 1000, &t), 0..=20_000, " us")?;
-        Ok(BusConfig { port, baud, return_delay_us, usb_allowance_us })
+        let usb_allowance_us = self.int(
+            "bus.usb_allowance_us",
+            or_default(&b.usb_allowance_us, 1000, &t),
+            0..=20_000,
+            " us",
+        )?;
+        Ok(BusConfig {
+            port,
+            baud,
+            return_delay_us,
+            usb_allowance_us,
+        })
     }
 
     fn control_loop(&self, raw: &RawConfig) -> Result<LoopConfig> {
@@ -119,9 +174,19 @@ impl Ctx<'_> {
             let l = l.get_ref();
             (l.rate_hz.clone(), l.state_hz.clone())
         });
-        let rate_hz: u32 = self.int("loop.rate_hz", or_default(&rate, 1000, &t), 50..=2000, " Hz")?;
+        let rate_hz: u32 = self.int(
+            "loop.rate_hz",
+            or_default(&rate, 1000, &t),
+            50..=2000,
+            " Hz",
+        )?;
         let (s, s_span) = or_default(&state, 200, &t);
-        let state_hz: u32 = self.int("loop.state_hz", (s, s_span.clone()), 1..=i64::from(rate_hz), " Hz")?;
+        let state_hz: u32 = self.int(
+            "loop.state_hz",
+            (s, s_span.clone()),
+            1..=i64::from(rate_hz),
+            " Hz",
+        )?;
         if rate_hz % state_hz != 0 {
             let near: Vec<String> = (1..=rate_hz)
                 .filter(|d| rate_hz % d == 0)
@@ -141,22 +206,53 @@ impl Ctx<'_> {
     }
 
     fn addr(&self, key: &str, (v, span): (String, Range<usize>)) -> Result<SocketAddr> {
-        v.parse().map_err(|_| self.err(span, format!("{key} = \"{v}\" is not an ip:port address such as \"127.0.0.1:7400\"")))
+        v.parse().map_err(|_| {
+            self.err(
+                span,
+                format!("{key} = \"{v}\" is not an ip:port address such as \"127.0.0.1:7400\""),
+            )
+        })
     }
 
     fn osc(&self, raw: &RawConfig, lp: &LoopConfig) -> Result<OscConfig> {
         let t = raw.osc.as_ref().map_or(0..0, |o| o.span());
         let o = raw.osc.as_ref().map(|o| o.get_ref());
-        let listen = self.addr("osc.listen", or_default(&o.and_then(|o| o.listen.clone()), "127.0.0.1:7400".into(), &t))?;
-        let (reply, reply_span) = or_default(&o.and_then(|o| o.reply.clone()), "127.0.0.1:7401".into(), &t);
+        let listen = self.addr(
+            "osc.listen",
+            or_default(
+                &o.and_then(|o| o.listen.clone()),
+                "127.0.0.1:7400".into(),
+                &t,
+            ),
+        )?;
+        let (reply, reply_span) = or_default(
+            &o.and_then(|o| o.reply.clone()),
+            "127.0.0.1:7401".into(),
+            &t,
+        );
         let reply = self.addr("osc.reply", (reply, reply_span.clone()))?;
         if reply == listen {
             return Err(self.err(reply_span, format!("osc.reply = {reply} is the listen address: replies would come back as input; use another port")));
         }
-        let telemetry_hz =
-            self.int("osc.telemetry_hz", or_default(&o.and_then(|o| o.telemetry_hz.clone()), 50, &t), 0..=i64::from(lp.rate_hz.min(1000)), " Hz")?;
-        let max_ahead_s = self.num("osc.max_ahead_s", or_default(&o.and_then(|o| o.max_ahead_s.clone()), 60.0, &t), 0.001, 3600.0, " s")?;
-        Ok(OscConfig { listen, reply, telemetry_hz, max_ahead_s })
+        let telemetry_hz = self.int(
+            "osc.telemetry_hz",
+            or_default(&o.and_then(|o| o.telemetry_hz.clone()), 50, &t),
+            0..=i64::from(lp.rate_hz.min(1000)),
+            " Hz",
+        )?;
+        let max_ahead_s = self.num(
+            "osc.max_ahead_s",
+            or_default(&o.and_then(|o| o.max_ahead_s.clone()), 60.0, &t),
+            0.001,
+            3600.0,
+            " s",
+        )?;
+        Ok(OscConfig {
+            listen,
+            reply,
+            telemetry_hz,
+            max_ahead_s,
+        })
     }
 
     fn log(&self, raw: &RawConfig) -> Result<LogConfig> {
@@ -164,29 +260,64 @@ impl Ctx<'_> {
         let l = raw.log.as_ref().map(|l| l.get_ref());
         let (dir, dir_span) = or_default(&l.and_then(|l| l.dir.clone()), "logs".into(), &t);
         if dir.is_empty() {
-            return Err(self.err(dir_span, "log.dir is empty: give a directory for the MCAP files"));
+            return Err(self.err(
+                dir_span,
+                "log.dir is empty: give a directory for the MCAP files",
+            ));
         }
-        let flush_ms = self.int("log.flush_ms", or_default(&l.and_then(|l| l.flush_ms.clone()), 500, &t), 10..=10_000, " ms")?;
-        let rotate_mb = self.int("log.rotate_mb", or_default(&l.and_then(|l| l.rotate_mb.clone()), 1024, &t), 1..=1_048_576, " MB")?;
-        Ok(LogConfig { dir: PathBuf::from(dir), flush_ms, rotate_mb })
+        let flush_ms = self.int(
+            "log.flush_ms",
+            or_default(&l.and_then(|l| l.flush_ms.clone()), 500, &t),
+            10..=10_000,
+            " ms",
+        )?;
+        let rotate_mb = self.int(
+            "log.rotate_mb",
+            or_default(&l.and_then(|l| l.rotate_mb.clone()), 1024, &t),
+            1..=1_048_576,
+            " MB",
+        )?;
+        Ok(LogConfig {
+            dir: PathBuf::from(dir),
+            flush_ms,
+            rotate_mb,
+        })
     }
 
     fn joints(&self, raw: &[S<RawJoint>], lp: &LoopConfig) -> Result<Vec<Joint>> {
         if raw.is_empty() {
-            return Err(self.err(0..0, "no [[joint]]: the arm needs at least one joint (name, id, min, max, max_velocity)"));
+            return Err(self.err(
+                0..0,
+                "no [[joint]]: the arm needs at least one joint (name, id, min, max, max_velocity)",
+            ));
         }
         if raw.len() > MAX_JOINTS {
-            return Err(self.err(raw[MAX_JOINTS].span(), format!("{} joints: at most {MAX_JOINTS} are supported", raw.len())));
+            return Err(self.err(
+                raw[MAX_JOINTS].span(),
+                format!("{} joints: at most {MAX_JOINTS} are supported", raw.len()),
+            ));
         }
         let mut joints: Vec<Joint> = Vec::with_capacity(raw.len());
         for rj in raw {
             let j = self.joint(rj, lp)?;
             let r = rj.get_ref();
             if let Some(other) = joints.iter().find(|o| o.name == j.name) {
-                return Err(self.err(r.name.span(), format!("joint name \"{}\" is used twice: names must be unique", other.name)));
+                return Err(self.err(
+                    r.name.span(),
+                    format!(
+                        "joint name \"{}\" is used twice: names must be unique",
+                        other.name
+                    ),
+                ));
             }
             if let Some(other) = joints.iter().find(|o| o.id == j.id) {
-                return Err(self.err(r.id.span(), format!("joint {}: id {} is already joint {}'s: servo ids must be unique", j.name, j.id, other.name)));
+                return Err(self.err(
+                    r.id.span(),
+                    format!(
+                        "joint {}: id {} is already joint {}'s: servo ids must be unique",
+                        j.name, j.id, other.name
+                    ),
+                ));
             }
             joints.push(j);
         }
@@ -198,34 +329,82 @@ impl Ctx<'_> {
         let name = r.name.get_ref().clone();
         let name_ok = name.len() <= 32
             && name.starts_with(|c: char| c.is_ascii_lowercase())
-            && name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_');
+            && name
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_');
         if !name_ok {
             return Err(self.err(r.name.span(), format!("joint name \"{name}\" is invalid: use 1 to 32 of a-z, 0-9, _ starting with a letter (it is part of OSC addresses)")));
         }
         if RESERVED_NAMES.contains(&name.as_str()) {
-            return Err(self.err(r.name.span(), format!("joint name \"{name}\" is reserved by the OSC address space: choose another")));
+            return Err(self.err(
+                r.name.span(),
+                format!(
+                    "joint name \"{name}\" is reserved by the OSC address space: choose another"
+                ),
+            ));
         }
         let key = |k: &str| format!("joint {name}: {k}");
         let id: u8 = self.int(&key("id"), (*r.id.get_ref(), r.id.span()), 0..=252, "")?;
         let pi = std::f64::consts::PI;
-        let min = self.num(&key("min"), (*r.min.get_ref(), r.min.span()), -pi, pi, " rad")?;
-        let max = self.num(&key("max"), (*r.max.get_ref(), r.max.span()), -pi, pi, " rad")?;
+        let min = self.num(
+            &key("min"),
+            (*r.min.get_ref(), r.min.span()),
+            -pi,
+            pi,
+            " rad",
+        )?;
+        let max = self.num(
+            &key("max"),
+            (*r.max.get_ref(), r.max.span()),
+            -pi,
+            pi,
+            " rad",
+        )?;
         if min >= max {
             return Err(self.err(r.max.span(), format!("joint {name}: max = {max} rad is not above min = {min} rad: the limits are reversed or empty")));
         }
-        let max_velocity = self.num(&key("max_velocity"), (*r.max_velocity.get_ref(), r.max_velocity.span()), 0.0, MAX_JOINT_VELOCITY, " rad/s")?;
+        let max_velocity = self.num(
+            &key("max_velocity"),
+            (*r.max_velocity.get_ref(), r.max_velocity.span()),
+            0.0,
+            MAX_JOINT_VELOCITY,
+            " rad/s",
+        )?;
         if max_velocity == 0.0 {
             return Err(self.err(r.max_velocity.span(), format!("joint {name}: max_velocity = 0 rad/s would never move: allowed (0, {MAX_JOINT_VELOCITY}] rad/s")));
         }
         let (rest, rest_span) = or_default(&r.rest, 0.0, &rj.span());
-        let rest = self.num(&key("rest"), (rest, rest_span), min, max, " rad (the joint's limits)")?;
-        let shaper = r.shaper.as_ref().map(|s| self.shaper(&name, s, lp)).transpose()?;
-        Ok(Joint { name, id, min, max, max_velocity, rest, shaper })
+        let rest = if rest.is_finite() && (min..=max).contains(&rest) {
+            rest
+        } else {
+            return Err(self.err(
+                rest_span,
+                format!("joint {name}: rest = {rest} rad is outside the joint's limits [{min}, {max}] rad"),
+            ));
+        };
+        let shaper = r
+            .shaper
+            .as_ref()
+            .map(|s| self.shaper(&name, s, lp))
+            .transpose()?;
+        Ok(Joint {
+            name,
+            id,
+            min,
+            max,
+            max_velocity,
+            rest,
+            shaper,
+        })
     }
 
     fn shaper(&self, joint: &str, s: &S<RawShaper>, lp: &LoopConfig) -> Result<ShaperConfig> {
         let r = s.get_ref();
-        let kind: ShaperType = r.kind.get_ref().parse().map_err(|e| self.err(r.kind.span(), format!("joint {joint}: {e}")))?;
+        let kind: ShaperType = r
+            .kind
+            .get_ref()
+            .parse()
+            .map_err(|e| self.err(r.kind.span(), format!("joint {joint}: {e}")))?;
         let wn = *r.wn.get_ref();
         let zeta = *r.zeta.get_ref();
         let vtol = match &r.vtol {
@@ -249,22 +428,46 @@ impl Ctx<'_> {
             return Err(self.err(r.wn.span(), format!("joint {joint}: shaper wn = {wn} rad/s is not below the loop's Nyquist frequency pi * loop.rate_hz = {nyquist:.0} rad/s")));
         }
         let enabled = r.enabled.as_ref().is_none_or(|e| *e.get_ref());
-        Ok(ShaperConfig { kind, wn, zeta, vtol, enabled, impulses })
+        Ok(ShaperConfig {
+            kind,
+            wn,
+            zeta,
+            vtol,
+            enabled,
+            impulses,
+        })
     }
 
     /// The joint named by `name` (with its span), or an error listing the joints.
     fn joint_ref(&self, what: &str, name: &S<String>, joints: &[Joint]) -> Result<JointIndex> {
-        joints.iter().position(|j| &j.name == name.get_ref()).map(JointIndex::new).ok_or_else(|| {
-            let names: Vec<&str> = joints.iter().map(|j| j.name.as_str()).collect();
-            self.err(name.span(), format!("{what} names joint \"{}\", which is not a [[joint]]: joints are {}", name.get_ref(), names.join(", ")))
-        })
+        joints
+            .iter()
+            .position(|j| &j.name == name.get_ref())
+            .map(JointIndex::new)
+            .ok_or_else(|| {
+                let names: Vec<&str> = joints.iter().map(|j| j.name.as_str()).collect();
+                self.err(
+                    name.span(),
+                    format!(
+                        "{what} names joint \"{}\", which is not a [[joint]]: joints are {}",
+                        name.get_ref(),
+                        names.join(", ")
+                    ),
+                )
+            })
     }
 
     /// An angle for `joint`, within its limits.
     fn angle(&self, what: &str, v: &S<f64>, joint: &Joint) -> Result<f64> {
         let a = *v.get_ref();
         if !a.is_finite() || !joint.contains(a) {
-            return Err(self.err(v.span(), format!("{what} = {a} rad is outside joint {}'s limits [{}, {}] rad", joint.name, joint.min, joint.max)));
+            return Err(self.err(
+                v.span(),
+                format!(
+                    "{what} = {a} rad is outside joint {}'s limits [{}, {}] rad",
+                    joint.name, joint.min, joint.max
+                ),
+            ));
         }
         Ok(a)
     }
@@ -275,12 +478,19 @@ impl Ctx<'_> {
             let r = rn.get_ref();
             let note: u8 = self.int("note", (*r.note.get_ref(), r.note.span()), 0..=127, "")?;
             if notes.iter().any(|n| n.note == note) {
-                return Err(self.err(r.note.span(), format!("note {note} is mapped twice: each note number may have one [[note]]")));
+                return Err(self.err(
+                    r.note.span(),
+                    format!("note {note} is mapped twice: each note number may have one [[note]]"),
+                ));
             }
             let mut pose = Vec::with_capacity(r.pose.len());
             for (name, angle) in &r.pose {
                 let j = self.joint_ref(&format!("note {note}: pose"), name, joints)?;
-                let a = self.angle(&format!("note {note}: pose.{}", name.get_ref()), angle, &joints[j.get()])?;
+                let a = self.angle(
+                    &format!("note {note}: pose.{}", name.get_ref()),
+                    angle,
+                    &joints[j.get()],
+                )?;
                 pose.push((j, a));
             }
             pose.sort_by_key(|&(j, _)| j);
@@ -288,14 +498,31 @@ impl Ctx<'_> {
                 None => None,
                 Some(s) => {
                     let st = s.get_ref();
-                    let joint = self.joint_ref(&format!("note {note}: strike"), &st.joint, joints)?;
-                    let down = self.angle(&format!("note {note}: strike.down"), &st.down, &joints[joint.get()])?;
-                    let hold_ms = self.int(&format!("note {note}: strike.hold_ms"), or_default(&st.hold_ms, 40, &s.span()), 1..=2000, " ms")?;
-                    Some(Strike { joint, down, hold_ms })
+                    let joint =
+                        self.joint_ref(&format!("note {note}: strike"), &st.joint, joints)?;
+                    let down = self.angle(
+                        &format!("note {note}: strike.down"),
+                        &st.down,
+                        &joints[joint.get()],
+                    )?;
+                    let hold_ms = self.int(
+                        &format!("note {note}: strike.hold_ms"),
+                        or_default(&st.hold_ms, 40, &s.span()),
+                        1..=2000,
+                        " ms",
+                    )?;
+                    Some(Strike {
+                        joint,
+                        down,
+                        hold_ms,
+                    })
                 }
             };
             if pose.is_empty() && strike.is_none() {
-                return Err(self.err(rn.span(), format!("note {note} does nothing: give it a pose, a strike, or both")));
+                return Err(self.err(
+                    rn.span(),
+                    format!("note {note} does nothing: give it a pose, a strike, or both"),
+                ));
             }
             notes.push(Note { note, pose, strike });
         }
@@ -305,47 +532,93 @@ impl Ctx<'_> {
     fn sim(&self, raw: &RawConfig, joints: &[Joint]) -> Result<SimConfig> {
         let t = raw.sim.as_ref().map_or(0..0, |s| s.span());
         let s = raw.sim.as_ref().map(|s| s.get_ref());
-        let mount_wn = self.num("sim.mount_wn", or_default(&s.and_then(|s| s.mount_wn.clone()), 9.62, &t), 0.01, 1000.0, " rad/s")?;
+        let mount_wn = self.num(
+            "sim.mount_wn",
+            or_default(&s.and_then(|s| s.mount_wn.clone()), 9.62, &t),
+            0.01,
+            1000.0,
+            " rad/s",
+        )?;
         let (z, z_span) = or_default(&s.and_then(|s| s.mount_zeta.clone()), 0.094, &t);
         if !(z.is_finite() && (0.0..1.0).contains(&z)) {
-            return Err(self.err(z_span, format!("sim.mount_zeta = {z} is out of range: allowed [0, 1)")));
+            return Err(self.err(
+                z_span,
+                format!("sim.mount_zeta = {z} is out of range: allowed [0, 1)"),
+            ));
         }
         let mount_joint = match s.and_then(|s| s.mount_joint.as_ref()) {
             Some(name) => self.joint_ref("sim.mount_joint", name, joints)?,
-            None => JointIndex::new(joints.iter().position(|j| j.name == "shoulder").unwrap_or(0)),
+            None => JointIndex::new(
+                joints
+                    .iter()
+                    .position(|j| j.name == "shoulder")
+                    .unwrap_or(0),
+            ),
         };
-        Ok(SimConfig { mount_wn, mount_zeta: z, mount_joint })
+        Ok(SimConfig {
+            mount_wn,
+            mount_zeta: z,
+            mount_joint,
+        })
     }
 
     fn safety(&self, raw: &RawConfig, lp: &LoopConfig) -> Result<SafetyConfig> {
         let t = raw.safety.as_ref().map_or(0..0, |s| s.span());
         let s = raw.safety.as_ref().map(|s| s.get_ref());
-        let torque_off_on_exit = s.and_then(|s| s.torque_off_on_exit.as_ref()).is_none_or(|v| *v.get_ref());
+        let torque_off_on_exit = s
+            .and_then(|s| s.torque_off_on_exit.as_ref())
+            .is_none_or(|v| *v.get_ref());
         let (w, w_span) = or_default(&s.and_then(|s| s.bus_watchdog_ms.clone()), 100, &t);
-        let bus_watchdog_ms: u32 = self.int("safety.bus_watchdog_ms", (w, w_span.clone()), 20..=2540, " ms")?;
+        let bus_watchdog_ms: u32 = self.int(
+            "safety.bus_watchdog_ms",
+            (w, w_span.clone()),
+            20..=2540,
+            " ms",
+        )?;
         if bus_watchdog_ms % 20 != 0 {
-            return Err(self.err(w_span, format!("safety.bus_watchdog_ms = {w} ms is not a multiple of 20 ms, the servos' unit")));
+            return Err(self.err(
+                w_span,
+                format!(
+                    "safety.bus_watchdog_ms = {w} ms is not a multiple of 20 ms, the servos' unit"
+                ),
+            ));
         }
         // A watchdog shorter than a few ticks would trip on ordinary jitter.
         let ticks = u64::from(bus_watchdog_ms) * u64::from(lp.rate_hz) / 1000;
         if ticks < 10 {
             return Err(self.err(w_span, format!("safety.bus_watchdog_ms = {w} ms is only {ticks} control ticks: allow at least 10")));
         }
-        Ok(SafetyConfig { torque_off_on_exit, bus_watchdog_ms })
+        Ok(SafetyConfig {
+            torque_off_on_exit,
+            bus_watchdog_ms,
+        })
     }
 
     /// Refuse a bus load that cannot fit the tick, pointing at the setting to change.
     fn budget(&self, raw: &RawConfig, cfg: &Config) -> Result<()> {
         let load = cfg.bus_load();
-        let Some(advice) = load.advice() else { return Ok(()) };
+        let Some(advice) = load.advice() else {
+            return Ok(());
+        };
         let lp = raw.control_loop.as_ref();
         let bus = raw.bus.as_ref();
-        let writes_alone_fit = super::BusLoad { state_hz: 0, ..load }.budget().fits();
+        let writes_alone_fit = super::BusLoad {
+            state_hz: 0,
+            ..load
+        }
+        .budget()
+        .fits();
         let key_span = |v: Option<Range<usize>>, table: Option<Range<usize>>| v.or(table);
         let span = if writes_alone_fit {
-            key_span(lp.and_then(|l| l.get_ref().state_hz.as_ref().map(|s| s.span())), lp.map(|l| l.span()))
+            key_span(
+                lp.and_then(|l| l.get_ref().state_hz.as_ref().map(|s| s.span())),
+                lp.map(|l| l.span()),
+            )
         } else {
-            key_span(bus.and_then(|b| b.get_ref().baud.as_ref().map(|s| s.span())), lp.and_then(|l| l.get_ref().rate_hz.as_ref().map(|s| s.span())))
+            key_span(
+                bus.and_then(|b| b.get_ref().baud.as_ref().map(|s| s.span())),
+                lp.and_then(|l| l.get_ref().rate_hz.as_ref().map(|s| s.span())),
+            )
         };
         Err(self.err(span.or(bus.map(|b| b.span())).unwrap_or(0..0), advice))
     }

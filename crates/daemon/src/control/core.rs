@@ -288,9 +288,11 @@ impl ControlCore {
             jc.move_time(s.down, jc.max_velocity)
         });
         // Start late by as much as the note cannot make it; the strike lands that much late.
-        let lead = s_to_ns(pose_lead.max(strike_lead));
+        let lead = s_to_ns(pose_lead.max(strike_lead)).saturating_sub(s_to_ns(self.dt));
         let shift = (now_ns + lead).saturating_sub(due);
-        let at = |lead_s: f64| (due + shift).saturating_sub(s_to_ns(lead_s));
+        // A ramp of n ticks started at tick k arrives at tick k + n - 1: start one tick later.
+        let tick_ns = s_to_ns(self.dt);
+        let at = |lead_s: f64| (due + shift + tick_ns).saturating_sub(s_to_ns(lead_s));
         let mut ok = self.schedule.push(Action::Pose {
             at_ns: at(pose_lead),
             note: map as u8,
@@ -390,5 +392,142 @@ impl ControlCore {
                 self.move_to(joint as usize, up, None, emit);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    const MS: u64 = 1_000_000;
+
+    fn core() -> (ControlCore, Config) {
+        let cfg = Config::builtin_sim();
+        let mut c = ControlCore::new(&cfg).unwrap();
+        c.reset_to(&[0.0; 4]);
+        (c, cfg)
+    }
+
+    fn run(c: &mut ControlCore, from_ms: u64, ticks: u64, events: &mut Vec<RtEvent>) -> Vec<JointOutput> {
+        let mut outs = Vec::new();
+        for k in 0..ticks {
+            c.tick((from_ms + k) * MS, &mut |e| events.push(e));
+            outs.push(c.output(0));
+        }
+        outs
+    }
+
+    #[test]
+    fn unshaped_move_is_the_ramp_and_shaped_move_is_delayed_by_the_shaper() {
+        let (mut c, _) = core();
+        let mut ev = Vec::new();
+        c.set_shaping(None, false, &mut |e| ev.push(e));
+        c.move_to(0, 1.45, None, &mut |e| ev.push(e));
+        let outs = run(&mut c, 0, 1000, &mut ev);
+        for o in &outs {
+            assert_eq!(o.shaped, o.reference);
+        }
+        // 1.45 / 3.45 = 0.4203 s.
+        let arrive = outs.iter().position(|o| o.shaped == 1.45).unwrap();
+        assert_eq!(arrive, 420);
+
+        let (mut c, _) = core();
+        c.move_to(0, 1.45, None, &mut |e| ev.push(e));
+        let outs = run(&mut c, 0, 2000, &mut ev);
+        let arrive = outs.iter().position(|o| o.shaped == 1.45).unwrap();
+        // Ramp plus the ZVD's duration (0.6564 s), to the tick.
+        assert!((arrive as f64 - (420.3 + 656.4)).abs() <= 2.0, "{arrive}");
+    }
+
+    #[test]
+    fn disabling_after_running_at_rest_passes_the_ramp_through() {
+        let (mut c, _) = core();
+        let mut ev = Vec::new();
+        run(&mut c, 0, 500, &mut ev);
+        // A switch hands over gradually (over the shaper's duration, 0.66 s here): no jump.
+        c.set_shaping(None, false, &mut |e| ev.push(e));
+        run(&mut c, 500, 1000, &mut ev);
+        c.move_to(0, 1.45, None, &mut |e| ev.push(e));
+        let outs = run(&mut c, 1500, 1000, &mut ev);
+        for o in &outs {
+            assert!((o.shaped - o.reference).abs() < 1e-12, "{o:?}");
+        }
+    }
+
+    #[test]
+    fn a_timed_note_lands_its_strike_on_the_due_tick() {
+        let (mut c, cfg) = core();
+        let mut ev = Vec::new();
+        let due = 2000 * MS;
+        c.note(38, 100, Some(due), 0, &mut |e| ev.push(e));
+        let stick = cfg.joint_index("stick").unwrap().get();
+        let mut landed = None;
+        for k in 0..3000u64 {
+            c.tick(k * MS, &mut |e| ev.push(e));
+            if landed.is_none() && c.output(stick).shaped == 0.6 {
+                landed = Some(k);
+            }
+        }
+        assert_eq!(landed, Some(2000));
+        let played: Vec<_> = ev
+            .iter()
+            .filter_map(|e| match e {
+                RtEvent::NotePlayed { note, lateness_s } => Some((*note, *lateness_s)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(played, vec![(38, 0.0)]);
+        // The pose arrived by then too (shoulder 0.35 rad, shaped), and the stick came back up.
+        assert_eq!(c.output(0).shaped, 0.35);
+        assert_eq!(c.output(stick).shaped, 0.0);
+    }
+
+    #[test]
+    fn a_note_that_cannot_make_it_plays_at_once_and_reports_its_lateness() {
+        let (mut c, _) = core();
+        let mut ev = Vec::new();
+        // Due in 100 ms, but the shaped shoulder pose needs ~0.76 s.
+        c.note(38, 100, Some(100 * MS), 0, &mut |e| ev.push(e));
+        for k in 0..2000u64 {
+            c.tick(k * MS, &mut |e| ev.push(e));
+        }
+        let lateness = ev
+            .iter()
+            .find_map(|e| match e {
+                RtEvent::NotePlayed { lateness_s, .. } => Some(*lateness_s),
+                _ => None,
+            })
+            .unwrap();
+        // Pose lead: 0.35 rad at 3.45 rad/s + 0.6564 s of ZVD = 0.758 s; due at 0.1 s.
+        assert!((lateness - 0.658).abs() < 0.003, "{lateness}");
+    }
+
+    #[test]
+    fn goals_stay_inside_the_limits() {
+        let (mut c, _) = core();
+        let mut ev = Vec::new();
+        c.set_servo_limits(0, -0.5, 0.5);
+        c.move_to(0, 1.5, None, &mut |e| ev.push(e));
+        let outs = run(&mut c, 0, 2000, &mut ev);
+        assert!(outs.iter().all(|o| o.goal <= 0.5 && o.goal >= -0.5));
+        assert_eq!(outs.last().unwrap().goal, 0.5);
+    }
+
+    #[test]
+    fn stop_holds_and_home_returns_to_rest() {
+        let (mut c, _) = core();
+        let mut ev = Vec::new();
+        c.move_to(0, 1.0, None, &mut |e| ev.push(e));
+        run(&mut c, 0, 100, &mut ev);
+        c.stop();
+        let held = c.output(0).reference;
+        let outs = run(&mut c, 100, 1500, &mut ev);
+        assert!(outs.iter().all(|o| o.reference == held));
+        assert_eq!(outs.last().unwrap().shaped, held);
+        c.home(&mut |e| ev.push(e));
+        run(&mut c, 1600, 2000, &mut ev);
+        assert!(c.is_settled());
+        assert_eq!(c.output(0).shaped, 0.0);
     }
 }

@@ -111,6 +111,25 @@ impl ServoLink for DxlLink {
         Ok(b[0])
     }
 
+    fn ensure_return_delay(&mut self, id: u8, us: u32) -> Result<bool, LinkError> {
+        let want = (us / 2).min(254) as u8;
+        let mut b = [0u8; 1];
+        let bus = &mut self.bus;
+        bus.read(id, mx64::RETURN_DELAY_TIME.address, &mut b)
+            .map_err(|e| link_error(&e))?;
+        if b[0] == want {
+            return Ok(true);
+        }
+        bus.read(id, mx64::TORQUE_ENABLE.address, &mut b)
+            .map_err(|e| link_error(&e))?;
+        if b[0] != 0 {
+            return Ok(false);
+        }
+        bus.write(id, mx64::RETURN_DELAY_TIME.address, &[want])
+            .map_err(|e| link_error(&e))?;
+        Ok(true)
+    }
+
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), LinkError> {
         let v = [u8::from(on)];
         let mut blocks = [(0u8, &v[..]); MAX_SERVOS];

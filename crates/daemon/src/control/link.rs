@@ -46,6 +46,11 @@ pub trait ServoLink {
     /// Read one servo's Hardware Error Status (address 70).
     fn read_hardware_error(&mut self, id: u8) -> Result<u8, LinkError>;
 
+    /// Make servo `id`'s Return Delay Time (EEPROM, address 9) `us` microseconds, which the reply
+    /// deadlines assume. Written only while its torque is off (else the servo refuses); returns
+    /// whether the servo now has that delay.
+    fn ensure_return_delay(&mut self, id: u8, us: u32) -> Result<bool, LinkError>;
+
     /// Switch torque on or off on `ids`.
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), LinkError>;
 

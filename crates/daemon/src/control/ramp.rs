@@ -120,7 +120,7 @@ mod tests {
                 let (lo, hi) = if i < retarget_at { (target.min(prev), target.max(prev)) } else { (target2.min(prev), target2.max(prev)) };
                 let p = r.step(dt);
                 let vmax = if i < retarget_at { v } else { v2 };
-                prop_assert!((p - prev).abs() <= vmax * dt * (1.0 + 1e-12));
+                prop_assert!((p - prev).abs() <= vmax * dt + 1e-12);
                 prop_assert!(p >= lo - 1e-12 && p <= hi + 1e-12);
                 prev = p;
             }

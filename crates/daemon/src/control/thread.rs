@@ -45,6 +45,8 @@ pub struct LoopParams {
     pub torque_off_on_exit: bool,
     /// SCHED_FIFO priority to ask for (0 = do not ask).
     pub rt_priority: i32,
+    /// The servos' Return Delay Time the reply deadlines assume, us.
+    pub return_delay_us: u32,
 }
 
 /// State shared with the other threads, all atomics.
@@ -311,8 +313,19 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             }
         }
         for i in 0..self.ids.len() {
-            if let Ok((lo, hi)) = self.link.position_limits(self.ids[i]) {
+            let id = self.ids[i];
+            if let Ok((lo, hi)) = self.link.position_limits(id) {
                 self.core.set_servo_limits(i, lo, hi);
+            }
+            if !self.link.ensure_return_delay(id, self.params.return_delay_us)? {
+                let t = self.unix(rt::monotonic_ns());
+                self.event(
+                    t,
+                    RtEvent::Fault {
+                        joint: Some(i as JointIx),
+                        fault: Fault::ReturnDelayDiffers,
+                    },
+                );
             }
         }
         self.core.reset_to(&self.positions);

@@ -156,7 +156,7 @@ impl crate::osc::OscSink for LogSender {
 /// The running logger thread.
 pub struct Logger {
     stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<Vec<PathBuf>>>,
+    thread: Option<JoinHandle<LogOutcome>>,
     current: Arc<Mutex<Option<PathBuf>>>,
     counters: Arc<LogCounters>,
     sender: LogSender,
@@ -192,9 +192,12 @@ impl Logger {
             failed_at: None,
             run_stamp: file_stamp(),
         };
+        let (opened_tx, opened_rx) = mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("thirdarm-log".into())
-            .spawn(move || worker.run())?;
+            .spawn(move || worker.run(opened_tx))?;
+        // Return once the first file exists (or failed), so callers can name it.
+        let _ = opened_rx.recv_timeout(Duration::from_secs(5));
         Ok(Logger {
             stop,
             thread: Some(thread),
@@ -219,8 +222,8 @@ impl Logger {
         &self.counters
     }
 
-    /// Drain what is queued, write the summary, close the file; the files written this run.
-    pub fn finish(mut self) -> Vec<PathBuf> {
+    /// Drain what is queued, write the summary, close the file.
+    pub fn finish(mut self) -> LogOutcome {
         self.stop.store(true, Ordering::Release);
         self.thread
             .take()
@@ -256,8 +259,9 @@ struct Worker {
 }
 
 impl Worker {
-    fn run(mut self) -> Vec<PathBuf> {
+    fn run(mut self, opened: mpsc::Sender<()>) -> LogOutcome {
         self.open();
+        let _ = opened.send(());
         let flush_every = Duration::from_millis(self.cfg.flush_ms.max(1));
         let mut last_flush = Instant::now();
         loop {
@@ -287,7 +291,10 @@ impl Worker {
             }
         }
         self.close();
-        self.files
+        LogOutcome {
+            files: self.files,
+            cpu_s: thread_cpu_seconds(),
+        }
     }
 
     fn open(&mut self) {
@@ -442,6 +449,26 @@ impl Worker {
             Record::Log { t_ns, msg } => self.with_file(|f| f.log(t_ns, &msg)),
         }
     }
+}
+
+/// What the logger leaves when it finishes.
+#[derive(Debug, Clone, Default)]
+pub struct LogOutcome {
+    /// The files written, in order.
+    pub files: Vec<PathBuf>,
+    /// CPU time the logger thread used, s.
+    pub cpu_s: f64,
+}
+
+/// CPU time of the calling thread, s.
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid out pointer; the clock exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 /// `20261214T153000Z`: the run's start in UTC, for file names that sort by time.

@@ -140,6 +140,9 @@ pub enum Fault {
     UnknownNote(u8),
     /// A live redesign was longer than the joint's delay line holds; the old shaper stays.
     ShaperTooLong,
+    /// The servo's Return Delay Time is not `bus.return_delay_us` and its torque was on, so it
+    /// could not be written: replies may miss their deadlines.
+    ReturnDelayDiffers,
 }
 
 /// States of the serial link to the servos.
@@ -179,6 +182,9 @@ impl Fault {
             Fault::BadReply => "corrupt or failed reply from servo".into(),
             Fault::NoteQueueFull(n) => format!("note {n} dropped: too many notes pending"),
             Fault::UnknownNote(n) => format!("note {n} is not in the note map"),
+            Fault::ReturnDelayDiffers => "return delay differs from bus.return_delay_us and torque is on; \
+                 switch torque off (/arm/torque 0) and back on to set it"
+                .into(),
             Fault::ShaperTooLong => {
                 "shaper redesign refused: longer than the delay line; the previous shaper stays".into()
             }

@@ -9,11 +9,18 @@ use serde_json::{json, Value};
 const MAX_LOGGED_ARGS: usize = 32;
 
 /// The argument count must be in `allowed`; `signature` describes the expected arguments.
-pub fn arity(args: &[OscType], allowed: std::ops::RangeInclusive<usize>, signature: &str) -> Result<(), String> {
+pub fn arity(
+    args: &[OscType],
+    allowed: std::ops::RangeInclusive<usize>,
+    signature: &str,
+) -> Result<(), String> {
     if allowed.contains(&args.len()) {
         Ok(())
     } else {
-        Err(format!("expects {signature}, got {} argument(s)", args.len()))
+        Err(format!(
+            "expects {signature}, got {} argument(s)",
+            args.len()
+        ))
     }
 }
 
@@ -24,7 +31,12 @@ pub fn float(args: &[OscType], i: usize, what: &str) -> Result<f64, String> {
         OscType::Double(v) => *v,
         OscType::Int(v) => f64::from(*v),
         OscType::Long(v) => *v as f64,
-        other => return Err(format!("{what} must be a number (f), got {}", type_name(other))),
+        other => {
+            return Err(format!(
+                "{what} must be a number (f), got {}",
+                type_name(other)
+            ))
+        }
     };
     if v.is_finite() {
         Ok(v)
@@ -40,7 +52,10 @@ pub fn int(args: &[OscType], i: usize, what: &str) -> Result<i64, String> {
         OscType::Long(v) => Ok(*v),
         OscType::Float(v) => integral(f64::from(*v), what),
         OscType::Double(v) => integral(*v, what),
-        other => Err(format!("{what} must be an integer (i), got {}", type_name(other))),
+        other => Err(format!(
+            "{what} must be an integer (i), got {}",
+            type_name(other)
+        )),
     }
 }
 
@@ -68,7 +83,10 @@ pub fn flag(args: &[OscType], i: usize, what: &str) -> Result<bool, String> {
 pub fn string<'a>(args: &'a [OscType], i: usize, what: &str) -> Result<&'a str, String> {
     match &args[i] {
         OscType::String(s) => Ok(s),
-        other => Err(format!("{what} must be a string (s), got {}", type_name(other))),
+        other => Err(format!(
+            "{what} must be a string (s), got {}",
+            type_name(other)
+        )),
     }
 }
 
@@ -93,7 +111,7 @@ fn type_name(a: &OscType) -> &'static str {
 }
 
 /// The arguments as a JSON array for the log (non-finite floats become strings, blobs their size;
-/// past [`MAX_LOGGED_ARGS`] a count of the rest).
+/// past `MAX_LOGGED_ARGS` (32) a count of the rest).
 pub fn to_json(args: &[OscType]) -> Value {
     let mut out: Vec<Value> = args.iter().take(MAX_LOGGED_ARGS).map(one).collect();
     if args.len() > MAX_LOGGED_ARGS {
@@ -120,7 +138,10 @@ fn one(a: &OscType) -> Value {
         OscType::Blob(b) => json!(format!("<blob of {} bytes>", b.len())),
         OscType::Time(t) => json!({ "ntp": [t.seconds, t.fractional] }),
         OscType::Char(c) => json!(c.to_string()),
-        OscType::Color(c) => json!(format!("#{:02x}{:02x}{:02x}{:02x}", c.red, c.green, c.blue, c.alpha)),
+        OscType::Color(c) => json!(format!(
+            "#{:02x}{:02x}{:02x}{:02x}",
+            c.red, c.green, c.blue, c.alpha
+        )),
         OscType::Midi(m) => json!([m.port, m.status, m.data1, m.data2]),
         OscType::Bool(b) => json!(b),
         // Arrays are refused before decoding (see `decode`); render defensively anyway.
@@ -136,7 +157,12 @@ mod tests {
 
     #[test]
     fn numbers_convert_where_unambiguous() {
-        let a = [OscType::Int(2), OscType::Float(0.5), OscType::Float(3.0), OscType::Float(f32::NAN)];
+        let a = [
+            OscType::Int(2),
+            OscType::Float(0.5),
+            OscType::Float(3.0),
+            OscType::Float(f32::NAN),
+        ];
         assert_eq!(float(&a, 0, "x"), Ok(2.0));
         assert_eq!(int(&a, 2, "x"), Ok(3));
         assert!(int(&a, 1, "x").unwrap_err().contains("not an integer"));
@@ -149,7 +175,11 @@ mod tests {
 
     #[test]
     fn json_is_always_valid() {
-        let v = to_json(&[OscType::Float(f32::INFINITY), OscType::Blob(vec![1, 2]), OscType::Nil]);
+        let v = to_json(&[
+            OscType::Float(f32::INFINITY),
+            OscType::Blob(vec![1, 2]),
+            OscType::Nil,
+        ]);
         assert_eq!(v, json!(["inf", "<blob of 2 bytes>", null]));
         let many: Vec<OscType> = (0..40).map(OscType::Int).collect();
         let v = to_json(&many);

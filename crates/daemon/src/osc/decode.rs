@@ -78,23 +78,48 @@ impl Decoder {
         let designs = cfg
             .joints
             .iter()
-            .map(|j| j.shaper.map(|s| KnownDesign { kind: s.kind, wn: s.wn, zeta: s.zeta }))
+            .map(|j| {
+                j.shaper.map(|s| KnownDesign {
+                    kind: s.kind,
+                    wn: s.wn,
+                    zeta: s.zeta,
+                })
+            })
             .collect();
-        Decoder { cfg: cfg.clone(), designs, max_ahead_ns: (cfg.osc.max_ahead_s * 1e9) as u64 }
+        Decoder {
+            cfg: cfg.clone(),
+            designs,
+            max_ahead_ns: (cfg.osc.max_ahead_s * 1e9) as u64,
+        }
     }
 
     /// Decode every message of `datagram` at wall-clock time `now_unix_ns`. A datagram that cannot
     /// be split gives one rejected entry.
     pub fn decode(&self, datagram: &[u8], now_unix_ns: u64) -> Vec<Decoded> {
         match split(datagram) {
-            Err(reason) => vec![Decoded { address: String::new(), args: Value::Array(vec![]), due: Due::Now, result: Err(reason) }],
-            Ok(elements) => elements.into_iter().map(|e| self.message(e, now_unix_ns)).collect(),
+            Err(reason) => vec![Decoded {
+                address: String::new(),
+                args: Value::Array(vec![]),
+                due: Due::Now,
+                result: Err(reason),
+            }],
+            Ok(elements) => elements
+                .into_iter()
+                .map(|e| self.message(e, now_unix_ns))
+                .collect(),
         }
     }
 
     /// Record that `command` reached the control thread (a redesign becomes the known design).
     pub fn commit(&mut self, command: &Command) {
-        if let Command::ShaperDesign { joint, kind, wn, zeta, .. } = *command {
+        if let Command::ShaperDesign {
+            joint,
+            kind,
+            wn,
+            zeta,
+            ..
+        } = *command
+        {
             self.designs[joint.get()] = Some(KnownDesign { kind, wn, zeta });
         }
     }
@@ -105,13 +130,21 @@ impl Decoder {
             Err(reason) => (Value::Array(vec![]), Err(reason)),
             Ok(m) => (to_json(&m.args), self.route(&m, e.due, now)),
         };
-        Decoded { address, args, due: e.due, result }
+        Decoded {
+            address,
+            args,
+            due: e.due,
+            result,
+        }
     }
 
     fn joint(&self, name: &str, address: &str) -> Result<JointIndex, String> {
         self.cfg.joint_index(name).ok_or_else(|| {
             let names: Vec<&str> = self.cfg.joints.iter().map(|j| j.name.as_str()).collect();
-            format!("{address}: unknown joint \"{name}\": joints are {}", names.join(", "))
+            format!(
+                "{address}: unknown joint \"{name}\": joints are {}",
+                names.join(", ")
+            )
         })
     }
 
@@ -146,13 +179,19 @@ impl Decoder {
                 if self.designs.iter().all(Option::is_none) {
                     return Err(format!("{addr}: no joint has a shaper; send /arm/{{joint}}/shaper TYPE WN ZETA first"));
                 }
-                Command::ShaperEnable { joint: None, enabled }
+                Command::ShaperEnable {
+                    joint: None,
+                    enabled,
+                }
             }
             ["arm", "condition"] => {
                 arity(a, 1..=1, "s (label)").map_err(ctx)?;
                 let label = string(a, 0, "label").map_err(ctx)?;
                 if label.len() > MAX_LABEL {
-                    return Err(format!("{addr}: label of {} bytes is longer than {MAX_LABEL}", label.len()));
+                    return Err(format!(
+                        "{addr}: label of {} bytes is longer than {MAX_LABEL}",
+                        label.len()
+                    ));
                 }
                 return Ok(Action::Condition(label.to_owned()));
             }
@@ -172,7 +211,11 @@ impl Decoder {
                 let joint = self.joint(j, addr)?;
                 arity(a, 1..=2, "f [f] (angle rad, velocity rad/s)").map_err(ctx)?;
                 let angle = float(a, 0, "angle").map_err(ctx)?;
-                let velocity = if a.len() == 2 { Some(float(a, 1, "velocity").map_err(ctx)?) } else { None };
+                let velocity = if a.len() == 2 {
+                    Some(float(a, 1, "velocity").map_err(ctx)?)
+                } else {
+                    None
+                };
                 Command::move_to(&self.cfg, joint, angle, velocity).map_err(|r| ctx(r.0))?
             }
             ["arm", j, "shaper", "enable"] => {
@@ -180,22 +223,37 @@ impl Decoder {
                 arity(a, 1..=1, "i (0 or 1)").map_err(ctx)?;
                 let enabled = flag(a, 0, "enable").map_err(ctx)?;
                 if self.designs[joint.get()].is_none() {
-                    return Err(format!("{addr}: joint {j} has no shaper; send /arm/{j}/shaper TYPE WN ZETA first"));
+                    return Err(format!(
+                        "{addr}: joint {j} has no shaper; send /arm/{j}/shaper TYPE WN ZETA first"
+                    ));
                 }
-                Command::ShaperEnable { joint: Some(joint), enabled }
+                Command::ShaperEnable {
+                    joint: Some(joint),
+                    enabled,
+                }
             }
             ["arm", j, "shaper"] => {
                 let joint = self.joint(j, addr)?;
                 arity(a, 1..=3, "s [f f] (type, wn rad/s, zeta)").map_err(ctx)?;
                 if a.len() == 2 {
-                    return Err(format!("{addr} expects s [f f] (type, or type, wn and zeta), got 2 arguments"));
+                    return Err(format!(
+                        "{addr} expects s [f f] (type, or type, wn and zeta), got 2 arguments"
+                    ));
                 }
-                let kind: ShaperType = string(a, 0, "type").map_err(ctx)?.parse().map_err(|e| format!("{addr}: {e}"))?;
+                let kind: ShaperType = string(a, 0, "type")
+                    .map_err(ctx)?
+                    .parse()
+                    .map_err(|e| format!("{addr}: {e}"))?;
                 let (wn, zeta) = if a.len() == 3 {
-                    (float(a, 1, "wn").map_err(ctx)?, float(a, 2, "zeta").map_err(ctx)?)
+                    (
+                        float(a, 1, "wn").map_err(ctx)?,
+                        float(a, 2, "zeta").map_err(ctx)?,
+                    )
                 } else {
                     let Some(d) = self.designs[joint.get()] else {
-                        return Err(format!("{addr}: joint {j} has no shaper yet; give wn and zeta: s f f"));
+                        return Err(format!(
+                            "{addr}: joint {j} has no shaper yet; give wn and zeta: s f f"
+                        ));
                     };
                     (d.wn, d.zeta)
                 };
@@ -207,10 +265,17 @@ impl Decoder {
                 let angle = float(a, 0, "angle").map_err(ctx)?;
                 return Ok(Action::Imu { joint, angle });
             }
-            _ => return Err(format!("unknown address {addr}: the daemon understands {ADDRESSES}")),
+            _ => {
+                return Err(format!(
+                    "unknown address {addr}: the daemon understands {ADDRESSES}"
+                ))
+            }
         };
         Ok(match at {
-            Some(at_unix_ns) if at_unix_ns > now => Action::Later { at_unix_ns, command },
+            Some(at_unix_ns) if at_unix_ns > now => Action::Later {
+                at_unix_ns,
+                command,
+            },
             _ => Action::Now(command),
         })
     }
@@ -222,7 +287,10 @@ fn parse_message(bytes: &[u8]) -> (String, Result<OscMessage, String>) {
         return (String::new(), Err("address is not NUL-terminated".into()));
     };
     let address = String::from_utf8_lossy(&bytes[..end]).into_owned();
-    if let Some(c) = address.chars().find(|c| matches!(c, '*' | '?' | '[' | ']' | '{' | '}' | ',' | '#' | ' ')) {
+    if let Some(c) = address
+        .chars()
+        .find(|c| matches!(c, '*' | '?' | '[' | ']' | '{' | '}' | ',' | '#' | ' '))
+    {
         let r = format!("address {address} contains '{c}': patterns are not supported, send the literal address");
         return (address, Err(r));
     }
@@ -231,7 +299,10 @@ fn parse_message(bytes: &[u8]) -> (String, Result<OscMessage, String>) {
     let tags_at = (end + 4) & !3;
     let tags = bytes.get(tags_at..).unwrap_or(&[]);
     if tags.first() != Some(&b',') {
-        return (address, Err("missing type tag string (it must start with ',')".into()));
+        return (
+            address,
+            Err("missing type tag string (it must start with ',')".into()),
+        );
     }
     let tag_end = tags.iter().position(|&b| b == 0).unwrap_or(tags.len());
     if tags[..tag_end].iter().any(|&b| b == b'[' || b == b']') {
@@ -240,7 +311,10 @@ fn parse_message(bytes: &[u8]) -> (String, Result<OscMessage, String>) {
     }
     let r = match rosc::decoder::decode_udp(bytes) {
         Err(e) => Err(format!("{address}: {e}")),
-        Ok((rest, _)) if !rest.is_empty() => Err(format!("{address}: {} bytes after the arguments", rest.len())),
+        Ok((rest, _)) if !rest.is_empty() => Err(format!(
+            "{address}: {} bytes after the arguments",
+            rest.len()
+        )),
         Ok((_, OscPacket::Message(m))) => Ok(m),
         Ok((_, OscPacket::Bundle(_))) => Err("a bundle where a message was expected".into()),
     };

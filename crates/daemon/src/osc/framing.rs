@@ -34,7 +34,12 @@ fn be_u32(b: &[u8]) -> u32 {
     u32::from_be_bytes([b[0], b[1], b[2], b[3]])
 }
 
-fn walk<'a>(bytes: &'a [u8], depth: usize, due: Due, out: &mut Vec<Element<'a>>) -> Result<(), String> {
+fn walk<'a>(
+    bytes: &'a [u8],
+    depth: usize,
+    due: Due,
+    out: &mut Vec<Element<'a>>,
+) -> Result<(), String> {
     match bytes.first() {
         None => Err("empty packet".into()),
         Some(b'/') => {
@@ -49,9 +54,15 @@ fn walk<'a>(bytes: &'a [u8], depth: usize, due: Due, out: &mut Vec<Element<'a>>)
                 return Err(format!("bundles nested deeper than {MAX_DEPTH} levels"));
             }
             if bytes.len() < 16 {
-                return Err(format!("bundle of {} bytes is shorter than its 16-byte header", bytes.len()));
+                return Err(format!(
+                    "bundle of {} bytes is shorter than its 16-byte header",
+                    bytes.len()
+                ));
             }
-            let tag = OscTime { seconds: be_u32(&bytes[8..]), fractional: be_u32(&bytes[12..]) };
+            let tag = OscTime {
+                seconds: be_u32(&bytes[8..]),
+                fractional: be_u32(&bytes[12..]),
+            };
             let due = due.inner(tag);
             let mut rest = &bytes[16..];
             while !rest.is_empty() {
@@ -61,10 +72,15 @@ fn walk<'a>(bytes: &'a [u8], depth: usize, due: Due, out: &mut Vec<Element<'a>>)
                 let size = be_u32(rest) as usize;
                 rest = &rest[4..];
                 if size == 0 || size % 4 != 0 {
-                    return Err(format!("bundle element size {size} is not a positive multiple of 4"));
+                    return Err(format!(
+                        "bundle element size {size} is not a positive multiple of 4"
+                    ));
                 }
                 if size > rest.len() {
-                    return Err(format!("bundle element claims {size} bytes but {} remain", rest.len()));
+                    return Err(format!(
+                        "bundle element claims {size} bytes but {} remain",
+                        rest.len()
+                    ));
                 }
                 walk(&rest[..size], depth + 1, due, out)?;
                 rest = &rest[size..];
@@ -81,11 +97,17 @@ mod tests {
     use rosc::{encoder, OscBundle, OscMessage, OscPacket};
 
     fn msg(addr: &str) -> OscPacket {
-        OscPacket::Message(OscMessage { addr: addr.into(), args: vec![] })
+        OscPacket::Message(OscMessage {
+            addr: addr.into(),
+            args: vec![],
+        })
     }
 
     fn bundle(tag: (u32, u32), content: Vec<OscPacket>) -> OscPacket {
-        OscPacket::Bundle(OscBundle { timetag: tag.into(), content })
+        OscPacket::Bundle(OscBundle {
+            timetag: tag.into(),
+            content,
+        })
     }
 
     #[test]
@@ -98,7 +120,12 @@ mod tests {
         let got: Vec<(u8, Due)> = els.iter().map(|e| (e.bytes[1], e.due)).collect();
         assert_eq!(
             got,
-            [(b'a', Due::At(0)), (b'b', Due::At(0)), (b'c', Due::At(0)), (b'd', Due::At(1_000_000_000))]
+            [
+                (b'a', Due::At(0)),
+                (b'b', Due::At(0)),
+                (b'c', Due::At(0)),
+                (b'd', Due::At(1_000_000_000))
+            ]
         );
     }
 
@@ -117,11 +144,15 @@ mod tests {
     #[test]
     fn bad_framing_is_refused() {
         let good = encoder::encode(&bundle((0, 1), vec![msg("/a")])).unwrap();
-        assert!(split(&good[..good.len() - 4]).unwrap_err().contains("claims"));
+        assert!(split(&good[..good.len() - 4])
+            .unwrap_err()
+            .contains("claims"));
         let mut odd = good.clone();
         odd[19] = 3;
         assert!(split(&odd).unwrap_err().contains("multiple of 4"));
-        assert!(split(b"#bundle\0\0\0").unwrap_err().contains("16-byte header"));
+        assert!(split(b"#bundle\0\0\0")
+            .unwrap_err()
+            .contains("16-byte header"));
         assert!(split(b"xyz\0").unwrap_err().contains("neither"));
         assert!(split(b"").is_err());
     }

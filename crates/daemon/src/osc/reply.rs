@@ -3,7 +3,7 @@
 //! `/arm/note/played i f`. Cloneable and thread-safe: the OSC thread and the logger thread share
 //! one socket.
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -13,7 +13,7 @@ use rosc::{encoder, OscMessage, OscPacket, OscType};
 pub const ERROR_BURST: f64 = 20.0;
 /// Error replies per second sustained.
 pub const ERRORS_PER_S: f64 = 10.0;
-/// How often a summary of suppressed errors is sent, at most.
+/// How often the server sends the summary of suppressed errors.
 pub const SUMMARY_PERIOD: Duration = Duration::from_secs(1);
 
 /// A token bucket with a count of what it refused.
@@ -22,7 +22,6 @@ struct Bucket {
     tokens: f64,
     last: Instant,
     suppressed: u64,
-    last_summary: Instant,
 }
 
 impl Bucket {
@@ -56,12 +55,26 @@ pub struct Replier {
 impl Replier {
     /// A replier sending from an ephemeral port to `to`.
     pub fn new(to: SocketAddr) -> std::io::Result<Self> {
-        let bind: SocketAddr = if to.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" }.parse().expect("literal address");
+        let any: IpAddr = if to.is_ipv4() {
+            Ipv4Addr::UNSPECIFIED.into()
+        } else {
+            Ipv6Addr::UNSPECIFIED.into()
+        };
+        let bind = SocketAddr::new(any, 0);
         let socket = UdpSocket::bind(bind)?;
         socket.set_nonblocking(true)?;
-        let now = Instant::now();
-        let bucket = Bucket { tokens: ERROR_BURST, last: now, suppressed: 0, last_summary: now };
-        Ok(Replier { inner: Arc::new(Inner { socket, to, bucket: Mutex::new(bucket) }) })
+        let bucket = Bucket {
+            tokens: ERROR_BURST,
+            last: Instant::now(),
+            suppressed: 0,
+        };
+        Ok(Replier {
+            inner: Arc::new(Inner {
+                socket,
+                to,
+                bucket: Mutex::new(bucket),
+            }),
+        })
     }
 
     /// Where replies go.
@@ -72,7 +85,10 @@ impl Replier {
     /// Send a message; a reply that cannot be sent (nobody listening, buffer full) is dropped:
     /// replies are best effort and never hold up the daemon.
     pub fn send(&self, addr: &str, args: Vec<OscType>) {
-        let packet = OscPacket::Message(OscMessage { addr: addr.to_owned(), args });
+        let packet = OscPacket::Message(OscMessage {
+            addr: addr.to_owned(),
+            args,
+        });
         if let Ok(bytes) = encoder::encode(&packet) {
             let _ = self.inner.socket.send_to(&bytes, self.inner.to);
         }
@@ -90,28 +106,37 @@ impl Replier {
 
     /// Report that a note was played, `lateness_s` after its timetag (negative = early).
     pub fn note_played(&self, note: u8, lateness_s: f64) {
-        self.send("/arm/note/played", vec![OscType::Int(i32::from(note)), OscType::Float(lateness_s as f32)]);
+        self.send(
+            "/arm/note/played",
+            vec![
+                OscType::Int(i32::from(note)),
+                OscType::Float(lateness_s as f32),
+            ],
+        );
     }
 
-    /// Send the "N errors suppressed" summary if errors were suppressed and the last summary is
-    /// at least [`SUMMARY_PERIOD`] old; call this periodically. Returns the count reported.
+    /// Send the "N errors suppressed" summary if errors were suppressed since the last one; the
+    /// server calls this every [`SUMMARY_PERIOD`]. Returns the count reported.
     pub fn flush_summary(&self) -> u64 {
-        let now = Instant::now();
-        let n = {
-            let mut b = self.bucket();
-            if b.suppressed == 0 || now.saturating_duration_since(b.last_summary) < SUMMARY_PERIOD {
-                return 0;
-            }
-            b.last_summary = now;
-            std::mem::take(&mut b.suppressed)
-        };
-        self.send("/arm/error", vec![OscType::String(format!("{n} errors suppressed (rate limit {ERRORS_PER_S}/s)"))]);
+        let n = std::mem::take(&mut self.bucket().suppressed);
+        if n == 0 {
+            return 0;
+        }
+        self.send(
+            "/arm/error",
+            vec![OscType::String(format!(
+                "{n} errors suppressed (rate limit {ERRORS_PER_S}/s)"
+            ))],
+        );
         n
     }
 
     fn bucket(&self) -> std::sync::MutexGuard<'_, Bucket> {
         // The bucket holds plain numbers; a panic elsewhere cannot leave it inconsistent.
-        self.inner.bucket.lock().unwrap_or_else(PoisonError::into_inner)
+        self.inner
+            .bucket
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
     }
 }
 
@@ -122,7 +147,11 @@ mod tests {
     #[test]
     fn the_bucket_allows_a_burst_then_the_sustained_rate() {
         let t0 = Instant::now();
-        let mut b = Bucket { tokens: ERROR_BURST, last: t0, suppressed: 0, last_summary: t0 };
+        let mut b = Bucket {
+            tokens: ERROR_BURST,
+            last: t0,
+            suppressed: 0,
+        };
         let sent = (0..100).filter(|_| b.take(t0)).count();
         assert_eq!(sent, ERROR_BURST as usize);
         assert_eq!(b.suppressed, 100 - ERROR_BURST as u64);

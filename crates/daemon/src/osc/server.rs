@@ -116,7 +116,9 @@ pub fn spawn(
     let replier = Replier::new(cfg.osc.reply)?;
     let counters = Arc::new(Counters::default());
     let (stop, stopped) = oneshot::channel();
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
     let server = Server {
         decoder: Decoder::new(cfg),
         commands,
@@ -129,14 +131,27 @@ pub fn spawn(
         telemetry_addrs: cfg
             .joints
             .iter()
-            .map(|j| (format!("/arm/{}/position", j.name), format!("/arm/{}/link", j.name)))
+            .map(|j| {
+                (
+                    format!("/arm/{}/position", j.name),
+                    format!("/arm/{}/link", j.name),
+                )
+            })
             .collect(),
     };
     let telemetry_hz = cfg.osc.telemetry_hz;
-    let thread = std::thread::Builder::new().name("osc".into()).spawn(move || {
-        runtime.block_on(server.run(socket, telemetry_hz, stopped));
-    })?;
-    Ok(OscHandle { counters, replier, local_addr, stop: Some(stop), thread: Some(thread) })
+    let thread = std::thread::Builder::new()
+        .name("osc".into())
+        .spawn(move || {
+            runtime.block_on(server.run(socket, telemetry_hz, stopped));
+        })?;
+    Ok(OscHandle {
+        counters,
+        replier,
+        local_addr,
+        stop: Some(stop),
+        thread: Some(thread),
+    })
 }
 
 /// A command held until its timetag.
@@ -178,11 +193,18 @@ struct Server {
 
 /// Wall-clock time, ns since the Unix epoch.
 fn unix_now_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 impl Server {
-    async fn run(mut self, socket: std::net::UdpSocket, telemetry_hz: u32, mut stopped: oneshot::Receiver<()>) {
+    async fn run(
+        mut self,
+        socket: std::net::UdpSocket,
+        telemetry_hz: u32,
+        mut stopped: oneshot::Receiver<()>,
+    ) {
         let socket = match tokio::net::UdpSocket::from_std(socket) {
             Ok(s) => s,
             Err(e) => {
@@ -192,7 +214,8 @@ impl Server {
         };
         let mut buf = vec![0u8; 65_536];
         let mut telemetry = (telemetry_hz > 0).then(|| {
-            let mut iv = tokio::time::interval(Duration::from_secs_f64(1.0 / f64::from(telemetry_hz)));
+            let mut iv =
+                tokio::time::interval(Duration::from_secs_f64(1.0 / f64::from(telemetry_hz)));
             iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
             iv
         });
@@ -206,8 +229,7 @@ impl Server {
                 _ = &mut stopped => break,
                 r = socket.recv_from(&mut buf) => {
                     if let Ok((n, from)) = r {
-                        let datagram = buf[..n].to_vec();
-                        self.datagram(&datagram, from);
+                        self.datagram(&buf[..n], from);
                     }
                 }
                 _ = async { match telemetry.as_mut() { Some(iv) => { iv.tick().await; } None => std::future::pending().await } } => {
@@ -247,21 +269,51 @@ impl Server {
                 Due::At(t) => t,
                 Due::Now => now,
             };
-            let msg = OscInMsg { from: from.to_string(), address: d.address, args: d.args, accepted: error.is_none(), error };
+            let msg = OscInMsg {
+                from: from.to_string(),
+                address: d.address,
+                args: d.args,
+                accepted: error.is_none(),
+                error,
+            };
             self.sink.osc_in(now, publish, msg);
         }
     }
 
     fn act(&mut self, action: Action, received: Instant, now: u64) -> Result<(), String> {
         match action {
-            Action::Now(command) => self.push(Timed { command, received, received_unix_ns: now }),
-            Action::Later { at_unix_ns, command } => {
+            Action::Now(command) => {
+                self.push(Timed {
+                    command,
+                    received,
+                    received_unix_ns: now,
+                })?;
+                if command == Command::Stop {
+                    // "Drop queued moves" includes those still waiting here for their timetag.
+                    self.pending.clear();
+                }
+                Ok(())
+            }
+            Action::Later {
+                at_unix_ns,
+                command,
+            } => {
                 if self.pending.len() >= MAX_PENDING {
-                    return Err(format!("{MAX_PENDING} timetagged commands are already waiting: refused"));
+                    return Err(format!(
+                        "{MAX_PENDING} timetagged commands are already waiting: refused"
+                    ));
                 }
                 self.seq += 1;
-                let command = Timed { command, received, received_unix_ns: now };
-                self.pending.push(Reverse(Pending { at_unix_ns, seq: self.seq, command }));
+                let command = Timed {
+                    command,
+                    received,
+                    received_unix_ns: now,
+                };
+                self.pending.push(Reverse(Pending {
+                    at_unix_ns,
+                    seq: self.seq,
+                    command,
+                }));
                 Ok(())
             }
             Action::Condition(label) => {
@@ -285,15 +337,24 @@ impl Server {
             }
             Err(_) => {
                 self.counters.queue_dropped.fetch_add(1, Ordering::Relaxed);
-                Err(format!("control queue full ({} commands): command dropped", self.commands.buffer().capacity()))
+                Err(format!(
+                    "control queue full ({} commands): command dropped",
+                    self.commands.buffer().capacity()
+                ))
             }
         }
     }
 
     fn release_due(&mut self) {
         let now = unix_now_ns();
-        while self.pending.peek().is_some_and(|Reverse(p)| p.at_unix_ns <= now) {
-            let Some(Reverse(p)) = self.pending.pop() else { break };
+        while self
+            .pending
+            .peek()
+            .is_some_and(|Reverse(p)| p.at_unix_ns <= now)
+        {
+            let Some(Reverse(p)) = self.pending.pop() else {
+                break;
+            };
             if let Err(e) = self.push(p.command) {
                 self.replier.error(&e);
             }

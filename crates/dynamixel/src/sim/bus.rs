@@ -39,6 +39,7 @@ pub struct SimStats {
 struct Faults {
     silent: Vec<u8>,
     corrupt_next: u32,
+    truncate_next: u32,
     drop_next: u32,
     byte_error_rate: f64,
     rng: u64,
@@ -59,15 +60,19 @@ impl Faults {
             self.drop_next -= 1;
             return None;
         }
+        if self.truncate_next > 0 {
+            self.truncate_next -= 1;
+            bytes.truncate(bytes.len() / 2);
+        }
         if self.corrupt_next > 0 {
             self.corrupt_next -= 1;
             let mid = bytes.len() / 2;
             bytes[mid] ^= 0x5A;
         }
         if self.byte_error_rate > 0.0 {
-            for i in 0..bytes.len() {
+            for b in bytes.iter_mut() {
                 if self.next_random() < self.byte_error_rate {
-                    bytes[i] ^= 1 << (self.rng % 8);
+                    *b ^= 1 << (self.rng % 8);
                 }
             }
         }
@@ -99,7 +104,10 @@ impl SimBus {
             decoder: Box::new(Decoder::new()),
             baud: baud.max(1),
             now: Duration::ZERO,
-            faults: Faults { rng: 0x2545_F491, ..Faults::default() },
+            faults: Faults {
+                rng: 0x2545_F491,
+                ..Faults::default()
+            },
             stats: SimStats::default(),
         }
     }
@@ -147,6 +155,11 @@ impl SimBus {
         self.faults.corrupt_next = n;
     }
 
+    /// Fault: cut each of the next `n` replies in half (bytes lost on the wire).
+    pub fn truncate_next_replies(&mut self, n: u32) {
+        self.faults.truncate_next = n;
+    }
+
     /// Fault: swallow the next `n` replies.
     pub fn drop_next_replies(&mut self, n: u32) {
         self.faults.drop_next = n;
@@ -154,13 +167,19 @@ impl SimBus {
 
     /// Fault: flip a random bit of each reply byte with probability `rate` (seeded, repeatable).
     pub fn set_byte_error_rate(&mut self, rate: f64, seed: u64) {
-        self.faults.byte_error_rate = if rate.is_finite() { rate.clamp(0.0, 1.0) } else { 0.0 };
+        self.faults.byte_error_rate = if rate.is_finite() {
+            rate.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         self.faults.rng = seed | 1;
     }
 
     /// Fault: latch hardware error `bits` in `id` (alert bit until reboot); false if no such servo.
     pub fn inject_hardware_error(&mut self, id: u8, bits: u8) -> bool {
-        self.servo_mut(id).map(|s| s.inject_hardware_error(bits)).is_some()
+        self.servo_mut(id)
+            .map(|s| s.inject_hardware_error(bits))
+            .is_some()
     }
 
     /// Drop a partly received packet (a gap over 1.5 ms between bytes makes servos do this).
@@ -212,16 +231,28 @@ impl SimBus {
     fn execute(&mut self, packet: &[u8], out: &mut Vec<ScheduledReply>) {
         let mut d: Decoder<1024> = Decoder::new();
         let mut input = packet;
-        let Some(Ok(frame)) = d.decode(&mut input) else { return };
-        let Ok(p) = frame.instruction_packet() else { return };
+        let Some(Ok(frame)) = d.decode(&mut input) else {
+            return;
+        };
+        let Ok(p) = frame.instruction_packet() else {
+            return;
+        };
         let broadcast = p.id == BROADCAST_ID;
-        for s in self.servos.iter_mut().filter(|s| broadcast || s.id() == p.id) {
+        for s in self
+            .servos
+            .iter_mut()
+            .filter(|s| broadcast || s.id() == p.id)
+        {
             s.saw_packet();
         }
         // (id, ERR, params) in reply order.
         let mut replies: Vec<(u8, ErrorField, Vec<u8>)> = Vec::new();
         match p.instruction {
-            Instruction::SyncRead { address, length, ids } => {
+            Instruction::SyncRead {
+                address,
+                length,
+                ids,
+            } => {
                 for &id in ids {
                     if let Some(s) = self.servo(id).filter(|s| s.status_return_level() >= 1) {
                         replies.push(read_reply(s, address, length));
@@ -229,7 +260,12 @@ impl SimBus {
                 }
             }
             Instruction::BulkRead(b) => {
-                for BulkReadEntry { id, address, length } in b.iter() {
+                for BulkReadEntry {
+                    id,
+                    address,
+                    length,
+                } in b.iter()
+                {
                     if let Some(s) = self.servo(id).filter(|s| s.status_return_level() >= 1) {
                         replies.push(read_reply(s, address, length));
                     }
@@ -256,10 +292,17 @@ impl SimBus {
             // Not supported by the MX-64(2.0): ignored (they are broadcast, so never answered).
             Instruction::FastSyncRead { .. } | Instruction::FastBulkRead(_) => {}
             ins => {
-                let mut order: Vec<u8> = self.servos.iter().map(|s| s.id()).filter(|&id| broadcast || id == p.id).collect();
+                let mut order: Vec<u8> = self
+                    .servos
+                    .iter()
+                    .map(|s| s.id())
+                    .filter(|&id| broadcast || id == p.id)
+                    .collect();
                 order.sort_unstable();
                 for id in order {
-                    let Some(s) = self.servo_mut(id) else { continue };
+                    let Some(s) = self.servo_mut(id) else {
+                        continue;
+                    };
                     // The level in force when the packet arrived decides, even if it changes it.
                     let level_now = s.status_return_level();
                     let (err, params, level) = unicast(s, &ins);
@@ -282,9 +325,17 @@ impl SimBus {
             if self.faults.silent.contains(&id) {
                 continue;
             }
-            let delay = self.servo(id).map(|s| s.return_delay()).unwrap_or_default() + FIRMWARE_TURNAROUND;
+            let delay =
+                self.servo(id).map(|s| s.return_delay()).unwrap_or_default() + FIRMWARE_TURNAROUND;
             let mut buf = vec![0u8; 2 * params.len() + 16];
-            let Ok(n) = (Status { id, error, params: &params }).emit(&mut buf) else { continue };
+            let Ok(n) = (Status {
+                id,
+                error,
+                params: &params,
+            })
+            .emit(&mut buf) else {
+                continue;
+            };
             buf.truncate(n);
             t += delay;
             self.stats.busy += delay;
@@ -302,8 +353,19 @@ impl SimBus {
 fn read_reply(s: &SimServo, address: u16, length: u16) -> (u8, ErrorField, Vec<u8>) {
     let alert = s.alert();
     match s.check_read(address, length) {
-        Ok(()) => (s.id(), ErrorField { alert, error: None }, s.read(address, length).to_vec()),
-        Err(e) => (s.id(), ErrorField { alert, error: Some(e) }, Vec::new()),
+        Ok(()) => (
+            s.id(),
+            ErrorField { alert, error: None },
+            s.read(address, length).to_vec(),
+        ),
+        Err(e) => (
+            s.id(),
+            ErrorField {
+                alert,
+                error: Some(e),
+            },
+            Vec::new(),
+        ),
     }
 }
 

@@ -59,6 +59,11 @@ pub struct SimServoConfig {
 impl SimServoConfig {
     /// An MX-64(2.0) with the given ID, at the centre, with factory defaults.
     pub fn mx64(id: u8) -> Self {
-        SimServoConfig { id, firmware: 0x29, initial_position_rad: 0.0, motor: MotorModel::MX64_12V }
+        SimServoConfig {
+            id,
+            firmware: 0x29,
+            initial_position_rad: 0.0,
+            motor: MotorModel::MX64_12V,
+        }
     }
 }

@@ -75,7 +75,11 @@ impl Profile {
         let t = f64::from(total_ms) / 1000.0;
         let ta = (f64::from(accel_ms) / 1000.0).min(t / 2.0);
         let velocity = (distance.abs() / (t - ta)).max(1e-9);
-        let accel = if ta == 0.0 { f64::INFINITY } else { velocity / ta };
+        let accel = if ta == 0.0 {
+            f64::INFINITY
+        } else {
+            velocity / ta
+        };
         Profile::Trapezoid { velocity, accel }
     }
 }
@@ -91,7 +95,10 @@ struct Segment {
 
 impl Segment {
     fn at(&self, t: f64) -> (f64, f64) {
-        (self.position + self.velocity * t + 0.5 * self.accel * t * t, self.velocity + self.accel * t)
+        (
+            self.position + self.velocity * t + 0.5 * self.accel * t * t,
+            self.velocity + self.accel * t,
+        )
     }
 }
 
@@ -113,7 +120,10 @@ pub struct Trajectory {
 impl Trajectory {
     /// At rest at `position`.
     pub fn at_rest(position: f64) -> Self {
-        Trajectory { position, ..Trajectory::default() }
+        Trajectory {
+            position,
+            ..Trajectory::default()
+        }
     }
 
     /// True when the reference rests at `goal`.
@@ -161,14 +171,26 @@ impl Trajectory {
         if !a.is_finite() {
             let d = goal - p;
             if d != 0.0 {
-                self.push(Segment { duration: d.abs() / vmax, position: p, velocity: vmax.copysign(d), accel: 0.0 });
+                self.push(Segment {
+                    duration: d.abs() / vmax,
+                    position: p,
+                    velocity: vmax.copysign(d),
+                    accel: 0.0,
+                });
             }
             return;
         }
         let s = (goal - p).signum();
         // Moving away, or too fast to stop before the goal: brake to rest first.
         if s * v < 0.0 || v * v / (2.0 * a) > (goal - p).abs() {
-            p = self.push(Segment { duration: v.abs() / a, position: p, velocity: v, accel: -a.copysign(v) }).0;
+            p = self
+                .push(Segment {
+                    duration: v.abs() / a,
+                    position: p,
+                    velocity: v,
+                    accel: -a.copysign(v),
+                })
+                .0;
             v = 0.0;
         }
         let d = goal - p;
@@ -188,11 +210,26 @@ impl Trajectory {
         let brake = peak * peak / (2.0 * a);
         let cruise = (dist - change - brake).max(0.0);
         let accel = if peak >= u { s * a } else { -s * a };
-        (p, v) = self.push(Segment { duration: (peak - u).abs() / a, position: p, velocity: s * u, accel });
+        (p, v) = self.push(Segment {
+            duration: (peak - u).abs() / a,
+            position: p,
+            velocity: s * u,
+            accel,
+        });
         if cruise > 0.0 {
-            (p, v) = self.push(Segment { duration: cruise / peak, position: p, velocity: v, accel: 0.0 });
+            (p, v) = self.push(Segment {
+                duration: cruise / peak,
+                position: p,
+                velocity: v,
+                accel: 0.0,
+            });
         }
-        self.push(Segment { duration: peak / a, position: p, velocity: v, accel: -s * a });
+        self.push(Segment {
+            duration: peak / a,
+            position: p,
+            velocity: v,
+            accel: -s * a,
+        });
     }
 }
 
@@ -214,9 +251,20 @@ mod tests {
 
     #[test]
     fn trapezoid_matches_the_closed_form() {
-        for &(dist, pv, pa) in &[(1000.0, 100u32, 20u32), (4000.0, 300, 50), (100.0, 200, 10), (2048.0, 50, 0)] {
+        for &(dist, pv, pa) in &[
+            (1000.0, 100u32, 20u32),
+            (4000.0, 300, 50),
+            (100.0, 200, 10),
+            (2048.0, 50, 0),
+        ] {
             let p = Profile::velocity_based(pv, pa);
-            let Profile::Trapezoid { velocity: v, accel: a } = p else { panic!() };
+            let Profile::Trapezoid {
+                velocity: v,
+                accel: a,
+            } = p
+            else {
+                panic!()
+            };
             let expect = if a.is_infinite() {
                 dist / v
             } else if dist >= v * v / a {
@@ -225,21 +273,29 @@ mod tests {
                 2.0 * (dist / a).sqrt()
             };
             let got = arrival_ms(dist, p) as f64 / 1000.0;
-            assert!((got - expect).abs() <= 0.002, "d {dist} v {pv} a {pa}: {got} vs {expect}");
+            assert!(
+                (got - expect).abs() <= 0.002,
+                "d {dist} v {pv} a {pa}: {got} vs {expect}"
+            );
         }
     }
 
     #[test]
     fn a_new_goal_mid_move_continues_smoothly_and_arrives() {
         let p = Profile::velocity_based(200, 30);
-        let Profile::Trapezoid { accel, .. } = p else { panic!() };
+        let Profile::Trapezoid { accel, .. } = p else {
+            panic!()
+        };
         let mut t = Trajectory::at_rest(0.0);
         let mut prev_v = 0.0;
         for k in 0..4000 {
             // Reverse the goal after 300 ms.
             let goal = if k < 300 { 3000.0 } else { -500.0 };
             t.step(goal, p, 0.001);
-            assert!((t.velocity - prev_v).abs() <= accel * 0.001 * 1.000_001 + 1e-9, "jump at {k}");
+            assert!(
+                (t.velocity - prev_v).abs() <= accel * 0.001 * 1.000_001 + 1e-9,
+                "jump at {k}"
+            );
             prev_v = t.velocity;
         }
         assert!(t.done(-500.0));

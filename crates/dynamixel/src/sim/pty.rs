@@ -33,12 +33,19 @@ impl Pty {
         match std::fs::symlink_metadata(link) {
             Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(link)?,
             Ok(_) => {
-                return Err(io::Error::new(io::ErrorKind::AlreadyExists, format!("{} exists and is not a symlink", link.display())))
+                return Err(io::Error::new(
+                    io::ErrorKind::AlreadyExists,
+                    format!("{} exists and is not a symlink", link.display()),
+                ))
             }
             Err(_) => {}
         }
         std::os::unix::fs::symlink(&name, link)?;
-        Ok(Pty { master: File::from(pair.master), _slave: pair.slave, link: link.to_owned() })
+        Ok(Pty {
+            master: File::from(pair.master),
+            _slave: pair.slave,
+            link: link.to_owned(),
+        })
     }
 }
 
@@ -62,12 +69,20 @@ pub struct PtySim;
 impl PtySim {
     /// Serve `servos` at `baud` on a new pty symlinked at `link` (replacing a stale symlink),
     /// with `loads` on the horns of the given IDs. Returns once the path can be opened.
-    pub fn spawn(link: impl AsRef<Path>, servos: Vec<SimServoConfig>, baud: u32, loads: Vec<(u8, Box<dyn HornLoad>)>) -> io::Result<PtySimHandle> {
+    pub fn spawn(
+        link: impl AsRef<Path>,
+        servos: Vec<SimServoConfig>,
+        baud: u32,
+        loads: Vec<(u8, Box<dyn HornLoad>)>,
+    ) -> io::Result<PtySimHandle> {
         let link = link.as_ref().to_owned();
         let mut bus = SimBus::new(&servos, baud);
         for (id, load) in loads {
             if !bus.set_load(id, load) {
-                return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("load for id {id}, which is not simulated")));
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    format!("load for id {id}, which is not simulated"),
+                ));
             }
         }
         let bus = Arc::new(Mutex::new(bus));
@@ -78,7 +93,12 @@ impl PtySim {
         let thread = std::thread::Builder::new()
             .name("dxl-pty-sim".into())
             .spawn(move || serve(Some(pty), &thread_link, &thread_bus, &rx))?;
-        Ok(PtySimHandle { link, bus, commands: tx, thread: Some(thread) })
+        Ok(PtySimHandle {
+            link,
+            bus,
+            commands: tx,
+            thread: Some(thread),
+        })
     }
 }
 
@@ -92,7 +112,9 @@ pub struct PtySimHandle {
 
 impl std::fmt::Debug for PtySimHandle {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PtySimHandle").field("link", &self.link).finish_non_exhaustive()
+        f.debug_struct("PtySimHandle")
+            .field("link", &self.link)
+            .finish_non_exhaustive()
     }
 }
 
@@ -126,10 +148,16 @@ impl PtySimHandle {
         self.with_bus(|b| b.corrupt_next_replies(n));
     }
 
-    fn command(&self, make: impl FnOnce(mpsc::Sender<io::Result<()>>) -> Command) -> io::Result<()> {
+    fn command(
+        &self,
+        make: impl FnOnce(mpsc::Sender<io::Result<()>>) -> Command,
+    ) -> io::Result<()> {
         let (tx, rx) = mpsc::channel();
-        self.commands.send(make(tx)).map_err(|_| io::Error::other("simulator thread ended"))?;
-        rx.recv().map_err(|_| io::Error::other("simulator thread ended"))?
+        self.commands
+            .send(make(tx))
+            .map_err(|_| io::Error::other("simulator thread ended"))?;
+        rx.recv()
+            .map_err(|_| io::Error::other("simulator thread ended"))?
     }
 
     /// The cable is pulled: the pty closes (clients get errors) and the path disappears.
@@ -163,7 +191,12 @@ impl Drop for PtySimHandle {
 
 /// The server loop: read host bytes, let the bus schedule replies, write them at their time,
 /// advance the servos with the wall clock.
-fn serve(mut pty: Option<Pty>, link: &Path, bus: &Mutex<SimBus>, commands: &mpsc::Receiver<Command>) {
+fn serve(
+    mut pty: Option<Pty>,
+    link: &Path,
+    bus: &Mutex<SimBus>,
+    commands: &mpsc::Receiver<Command>,
+) {
     let mut last_advance = Instant::now();
     let mut last_byte = Instant::now();
     let mut buf = [0u8; 512];
@@ -177,7 +210,11 @@ fn serve(mut pty: Option<Pty>, link: &Path, bus: &Mutex<SimBus>, commands: &mpsc
                     let _ = done.send(Ok(()));
                 }
                 Command::Reappear(done) => {
-                    let r = if pty.is_some() { Ok(()) } else { Pty::open(link).map(|p| pty = Some(p)) };
+                    let r = if pty.is_some() {
+                        Ok(())
+                    } else {
+                        Pty::open(link).map(|p| pty = Some(p))
+                    };
                     let _ = done.send(r);
                 }
             }
@@ -192,14 +229,21 @@ fn serve(mut pty: Option<Pty>, link: &Path, bus: &Mutex<SimBus>, commands: &mpsc
         let readable = {
             let mut fds = [PollFd::new(p.master.as_fd(), PollFlags::POLLIN)];
             matches!(poll(&mut fds, PollTimeout::from(1u8)), Ok(n) if n > 0)
-                && fds[0].revents().is_some_and(|r| r.contains(PollFlags::POLLIN))
+                && fds[0]
+                    .revents()
+                    .is_some_and(|r| r.contains(PollFlags::POLLIN))
         };
         if !readable {
             continue;
         }
         let n = match p.master.read(&mut buf) {
             Ok(n) => n,
-            Err(e) if e.kind() == io::ErrorKind::Interrupted || e.kind() == io::ErrorKind::WouldBlock => continue,
+            Err(e)
+                if e.kind() == io::ErrorKind::Interrupted
+                    || e.kind() == io::ErrorKind::WouldBlock =>
+            {
+                continue
+            }
             Err(_) => {
                 std::thread::sleep(Duration::from_millis(1));
                 continue;

@@ -5,7 +5,9 @@ use super::motion::{MotorModel, Profile, Trajectory};
 use super::{HornLoad, NoLoad, SimServoConfig};
 use crate::instruction::ResetMode;
 use crate::status::ErrorNumber;
-use crate::table::{mx64, Access, Area, Register, CENTER_TICK, RAD_PER_TICK, RAD_S_PER_VELOCITY_UNIT, TABLE_LEN};
+use crate::table::{
+    mx64, Access, Area, Register, CENTER_TICK, RAD_PER_TICK, RAD_S_PER_VELOCITY_UNIT, TABLE_LEN,
+};
 use std::time::Duration;
 
 /// Physics steps per millisecond (the servo's own control period is 1 ms).
@@ -166,8 +168,25 @@ impl SimServo {
         self.get(&mx64::GOAL_POSITION) as f64
     }
 
+    /// +1, or -1 when Drive Mode bit 0 (reverse) is set: the host's frame against the horn's.
+    fn dir(&self) -> f64 {
+        if self.table[10] & 1 != 0 {
+            -1.0
+        } else {
+            1.0
+        }
+    }
+
+    /// Present position in the host's ticks: direction and Homing Offset applied.
     fn present_ticks(&self) -> f64 {
-        self.theta / RAD_PER_TICK + f64::from(CENTER_TICK)
+        self.dir() * self.theta / RAD_PER_TICK
+            + f64::from(CENTER_TICK)
+            + self.get(&mx64::HOMING_OFFSET) as f64
+    }
+
+    /// Present velocity in the host's frame (rad/s).
+    fn present_omega(&self) -> f64 {
+        self.dir() * self.omega
     }
 
     /// Make the present position the goal and the reference (torque on, reboot, watchdog).
@@ -178,7 +197,10 @@ impl SimServo {
     }
 
     fn profile(&self) -> Profile {
-        let (v, a) = (self.get(&mx64::PROFILE_VELOCITY) as u32, self.get(&mx64::PROFILE_ACCELERATION) as u32);
+        let (v, a) = (
+            self.get(&mx64::PROFILE_VELOCITY) as u32,
+            self.get(&mx64::PROFILE_ACCELERATION) as u32,
+        );
         if self.table[10] & 0b100 != 0 {
             Profile::time_based(v, a, self.move_distance)
         } else {
@@ -222,7 +244,9 @@ impl SimServo {
                 a += 1;
                 continue;
             }
-            let Some(r) = mx64::register_at(a) else { return Err(ErrorNumber::Access) };
+            let Some(r) = mx64::register_at(a) else {
+                return Err(ErrorNumber::Access);
+            };
             if r.access == Access::Read || r.area == Area::Eeprom && self.torque_on() {
                 return Err(ErrorNumber::Access);
             }
@@ -246,9 +270,9 @@ impl SimServo {
     fn check_limit(&self, r: &Register, v: i64) -> Result<(), ErrorNumber> {
         let within = |lim: &Register| v.abs() <= self.get(lim);
         let ok = match r.address {
-            116 if matches!(self.table[11], 3) => {
-                (self.get(&mx64::MIN_POSITION_LIMIT)..=self.get(&mx64::MAX_POSITION_LIMIT)).contains(&v)
-            }
+            116 if matches!(self.table[11], 3) => (self.get(&mx64::MIN_POSITION_LIMIT)
+                ..=self.get(&mx64::MAX_POSITION_LIMIT))
+                .contains(&v),
             104 => within(&mx64::VELOCITY_LIMIT),
             102 => within(&mx64::CURRENT_LIMIT),
             100 => within(&mx64::PWM_LIMIT),
@@ -284,6 +308,10 @@ impl SimServo {
         }
         if touches(&mx64::OPERATING_MODE) {
             self.hold_here();
+        }
+        if touches(&mx64::HOMING_OFFSET) || touches(&mx64::DRIVE_MODE) {
+            self.hold_here();
+            self.publish();
         }
     }
 
@@ -342,7 +370,7 @@ impl SimServo {
             return Err(ErrorNumber::ResultFail);
         }
         let turns = (self.present_ticks() / 4096.0).floor();
-        self.theta -= turns * 4096.0 * RAD_PER_TICK;
+        self.theta -= self.dir() * turns * 4096.0 * RAD_PER_TICK;
         self.hold_here();
         self.publish();
         Ok(())
@@ -361,7 +389,10 @@ impl SimServo {
     /// One 1 ms control period: watchdog, profile, position loop, physics, registers.
     fn control_period(&mut self) {
         let wd = self.table[98];
-        if wd != 0 && wd != WATCHDOG_EXPIRED && self.now - self.last_packet > WATCHDOG_UNIT * u32::from(wd) {
+        if wd != 0
+            && wd != WATCHDOG_EXPIRED
+            && self.now - self.last_packet > WATCHDOG_UNIT * u32::from(wd)
+        {
             self.table[98] = WATCHDOG_EXPIRED;
             self.hold_here();
         }
@@ -374,7 +405,7 @@ impl SimServo {
         let h = dt / f64::from(SUBSTEPS);
         for _ in 0..SUBSTEPS {
             self.pwm = if self.torque_on() { self.drive() } else { 0.0 };
-            let tau_m = self.motor.torque(self.pwm, self.omega);
+            let tau_m = self.motor.torque(self.dir() * self.pwm, self.omega);
             let tau_l = self.load.step(h, self.theta, self.omega);
             let tau_l = if tau_l.is_finite() { tau_l } else { 0.0 };
             self.motor_torque = tau_m;
@@ -394,18 +425,23 @@ impl SimServo {
                 let kp = self.get(&mx64::POSITION_P_GAIN) as f64 / 128.0;
                 let kd = self.get(&mx64::POSITION_D_GAIN) as f64 / 16.0;
                 let e = self.traj.position - self.present_ticks();
-                let ev = (self.traj.velocity * RAD_PER_TICK - self.omega) / RAD_S_PER_VELOCITY_UNIT / 1000.0;
+                let ev = (self.traj.velocity * RAD_PER_TICK - self.present_omega())
+                    / RAD_S_PER_VELOCITY_UNIT
+                    / 1000.0;
                 let ff = self.traj.velocity * RAD_PER_TICK / self.motor.no_load_speed * 885.0;
                 kp * e + kd * ev + ff
             }
             1 => {
                 let kp = self.get(&mx64::VELOCITY_P_GAIN) as f64 / 128.0;
                 let goal = self.get(&mx64::GOAL_VELOCITY) as f64 * RAD_S_PER_VELOCITY_UNIT;
-                goal / self.motor.no_load_speed * 885.0 + kp * (goal - self.omega) / RAD_S_PER_VELOCITY_UNIT
+                goal / self.motor.no_load_speed * 885.0
+                    + kp * (goal - self.present_omega()) / RAD_S_PER_VELOCITY_UNIT
             }
             0 => {
-                let i = self.get(&mx64::GOAL_CURRENT) as f64 * crate::table::AMPERE_PER_CURRENT_UNIT;
-                (i / self.motor.stall_current + self.omega / self.motor.no_load_speed) * 885.0
+                let i =
+                    self.get(&mx64::GOAL_CURRENT) as f64 * crate::table::AMPERE_PER_CURRENT_UNIT;
+                (i / self.motor.stall_current + self.present_omega() / self.motor.no_load_speed)
+                    * 885.0
             }
             _ => self.get(&mx64::GOAL_PWM) as f64,
         };
@@ -416,18 +452,28 @@ impl SimServo {
     fn publish(&mut self) {
         let ticks = |x: f64| x.round().clamp(i32::MIN as f64, i32::MAX as f64) as i64;
         let vel = |w: f64| ticks(w / RAD_S_PER_VELOCITY_UNIT);
-        let current = self.motor_torque / self.motor.torque_constant() / crate::table::AMPERE_PER_CURRENT_UNIT;
+        let current = self.dir() * self.motor_torque
+            / self.motor.torque_constant()
+            / crate::table::AMPERE_PER_CURRENT_UNIT;
         self.set(&mx64::PRESENT_POSITION, ticks(self.present_ticks()));
-        self.set(&mx64::PRESENT_VELOCITY, vel(self.omega));
+        self.set(&mx64::PRESENT_VELOCITY, vel(self.present_omega()));
         self.set(&mx64::PRESENT_CURRENT, ticks(current).clamp(-32768, 32767));
         self.set(&mx64::PRESENT_PWM, ticks(self.pwm * 885.0));
         self.set(&mx64::POSITION_TRAJECTORY, ticks(self.traj.position));
-        self.set(&mx64::VELOCITY_TRAJECTORY, vel(self.traj.velocity * RAD_PER_TICK));
+        self.set(
+            &mx64::VELOCITY_TRAJECTORY,
+            vel(self.traj.velocity * RAD_PER_TICK),
+        );
         self.set(&mx64::REALTIME_TICK, (self.now.as_millis() % 32768) as i64);
         let profiling = !self.traj.done(self.goal_ticks());
-        let moving = profiling || self.get(&mx64::PRESENT_VELOCITY).abs() > self.get(&mx64::MOVING_THRESHOLD);
+        let moving = profiling
+            || self.get(&mx64::PRESENT_VELOCITY).abs() > self.get(&mx64::MOVING_THRESHOLD);
         self.set(&mx64::MOVING, i64::from(moving));
-        let arrived = !profiling && (self.goal_ticks() - self.present_ticks()).abs() <= IN_POSITION_TICKS;
-        self.set(&mx64::MOVING_STATUS, i64::from(arrived) | i64::from(profiling) << 1);
+        let arrived =
+            !profiling && (self.goal_ticks() - self.present_ticks()).abs() <= IN_POSITION_TICKS;
+        self.set(
+            &mx64::MOVING_STATUS,
+            i64::from(arrived) | i64::from(profiling) << 1,
+        );
     }
 }

@@ -1,0 +1,187 @@
+//! Helpers of the end-to-end tests: a daemon on the simulated arm with its OSC on a free port and
+//! its log in a temporary directory, an OSC peer, and an MCAP reader.
+#![allow(dead_code)] // each test file uses a different subset
+
+use std::collections::BTreeMap;
+use std::net::{SocketAddr, UdpSocket};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use rosc::{OscBundle, OscMessage, OscPacket, OscType};
+use serde_json::Value;
+use thirdarm_daemon::config::Config;
+use thirdarm_daemon::daemon::{Daemon, Options};
+
+/// Timing-sensitive tests run one at a time (each runs a 1 kHz loop and a simulated bus).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A daemon on the simulated arm and the socket its replies go to.
+pub struct SimDaemon {
+    _serial: std::sync::MutexGuard<'static, ()>,
+    pub daemon: Daemon,
+    pub osc: SocketAddr,
+    pub replies: UdpSocket,
+    pub sender: UdpSocket,
+    pub dir: tempfile::TempDir,
+}
+
+/// The built-in sim config with OSC on a free port, replies to `reply`, log in `dir`.
+pub fn sim_config(dir: &Path, reply: SocketAddr) -> Config {
+    let mut cfg = Config::builtin_sim();
+    cfg.osc.listen = "127.0.0.1:0".parse().unwrap();
+    cfg.osc.reply = reply;
+    cfg.log.dir = dir.join("logs");
+    cfg
+}
+
+/// Start a daemon on the simulated arm, with `edit` applied to the config first.
+pub fn start(edit: impl FnOnce(&mut Config)) -> SimDaemon {
+    let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    thirdarm_daemon::cli::init_tracing();
+    let dir = tempfile::tempdir().unwrap();
+    let replies = UdpSocket::bind("127.0.0.1:0").unwrap();
+    replies.set_nonblocking(true).unwrap();
+    let mut cfg = sim_config(dir.path(), replies.local_addr().unwrap());
+    edit(&mut cfg);
+    let daemon = Daemon::start(
+        cfg,
+        Options {
+            sim_link: Some(dir.path().join("bus")),
+            sim: true,
+            no_realtime: false,
+        },
+    )
+    .expect("daemon starts on the simulated arm");
+    let osc = daemon.osc_addr().unwrap();
+    let sender = UdpSocket::bind("127.0.0.1:0").unwrap();
+    SimDaemon {
+        _serial: serial,
+        daemon,
+        osc,
+        replies,
+        sender,
+        dir,
+    }
+}
+
+impl SimDaemon {
+    /// Send one OSC message now.
+    pub fn send(&self, addr: &str, args: Vec<OscType>) {
+        let p = OscPacket::Message(OscMessage {
+            addr: addr.into(),
+            args,
+        });
+        self.send_packet(&p);
+    }
+
+    /// Send a packet (message or bundle).
+    pub fn send_packet(&self, p: &OscPacket) {
+        let bytes = rosc::encoder::encode(p).unwrap();
+        self.sender.send_to(&bytes, self.osc).unwrap();
+    }
+
+    /// Send raw bytes.
+    pub fn send_raw(&self, bytes: &[u8]) {
+        self.sender.send_to(bytes, self.osc).unwrap();
+    }
+
+    /// Send a message in a bundle timetagged `at_unix_ns`.
+    pub fn send_at(&self, at_unix_ns: u64, addr: &str, args: Vec<OscType>) {
+        let p = OscPacket::Bundle(OscBundle {
+            timetag: thirdarm_daemon::osc::timetag::from_unix_ns(at_unix_ns),
+            content: vec![OscPacket::Message(OscMessage {
+                addr: addr.into(),
+                args,
+            })],
+        });
+        self.send_packet(&p);
+    }
+
+    /// The present position (rad) of simulated servo `id`.
+    pub fn servo_position(&self, id: u8) -> f64 {
+        self.daemon
+            .sim()
+            .unwrap()
+            .pty
+            .with_bus(|b| b.servo(id).unwrap().position_rad())
+    }
+
+    /// Every OSC reply queued on the reply socket now (telemetry streams in at 50 Hz, so this
+    /// takes what is there and returns).
+    pub fn drain_replies(&self) -> Vec<OscMessage> {
+        let mut out = Vec::new();
+        let mut buf = [0u8; 4096];
+        while let Ok(n) = self.replies.recv(&mut buf) {
+            if let Ok((_, p)) = rosc::decoder::decode_udp(&buf[..n]) {
+                flatten(p, &mut out);
+            }
+        }
+        out
+    }
+}
+
+fn flatten(p: OscPacket, out: &mut Vec<OscMessage>) {
+    match p {
+        OscPacket::Message(m) => out.push(m),
+        OscPacket::Bundle(b) => b.content.into_iter().for_each(|c| flatten(c, out)),
+    }
+}
+
+/// Wait until `cond` holds, at most `timeout`; whether it did.
+pub fn wait_for(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    cond()
+}
+
+/// Unix time now, ns.
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+/// One logged message.
+#[derive(Debug, Clone)]
+pub struct Logged {
+    pub log_time: u64,
+    pub publish_time: u64,
+    pub schema: String,
+    pub encoding: String,
+    pub value: Value,
+}
+
+/// Every message of an MCAP file by topic; reads a file cut short up to its last whole chunk.
+pub fn read_mcap(path: &Path) -> BTreeMap<String, Vec<Logged>> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut out: BTreeMap<String, Vec<Logged>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let Ok(m) = m else { break };
+        let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        out.entry(m.channel.topic.clone()).or_default().push(Logged {
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+            schema,
+            encoding: m.channel.message_encoding.clone(),
+            value: serde_json::from_slice(&m.data).unwrap(),
+        });
+    }
+    out
+}
+
+/// The values of field `f` of a topic, with their log times in s.
+pub fn series(log: &BTreeMap<String, Vec<Logged>>, topic: &str, f: &str) -> Vec<(f64, f64)> {
+    log.get(topic)
+        .map(|v| {
+            v.iter()
+                .map(|m| (m.log_time as f64 * 1e-9, m.value[f].as_f64().unwrap()))
+                .collect()
+        })
+        .unwrap_or_default()
+}
