@@ -18,9 +18,15 @@ fn residual_after(link: &[(f64, f64)], t_end: f64, t_stop: f64, target: f64) -> 
 
 /// Time (log s) at which `topic`'s `field` last changed before `t_stop`.
 fn settle_time(cmd: &[(f64, f64)], t_from: f64, t_stop: f64) -> f64 {
-    let w: Vec<_> = cmd.iter().filter(|(t, _)| *t >= t_from && *t <= t_stop).collect();
+    let w: Vec<_> = cmd
+        .iter()
+        .filter(|(t, _)| *t >= t_from && *t <= t_stop)
+        .collect();
     let last = w.last().unwrap().1;
-    w.iter().rev().find(|(_, y)| *y != last).map_or(t_from, |(t, _)| *t)
+    w.iter()
+        .rev()
+        .find(|(_, y)| *y != last)
+        .map_or(t_from, |(t, _)| *t)
 }
 
 #[test]
@@ -31,7 +37,9 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
     // 1. A 1.45 rad move, shaped (ZVD at 9.62, 0.1; the mount is 9.62, 0.094).
     d.send("/arm/shoulder/angle", vec![OscType::Float(1.45)]);
     assert!(
-        wait_for(Duration::from_secs(3), || (d.servo_position(1) - 1.45).abs() < 0.01),
+        wait_for(Duration::from_secs(3), || (d.servo_position(1) - 1.45)
+            .abs()
+            < 0.01),
         "the simulated shoulder reached 1.45 rad (at {})",
         d.servo_position(1)
     );
@@ -53,7 +61,11 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
     std::thread::sleep(Duration::from_millis(150));
     d.send(
         "/arm/shoulder/shaper",
-        vec![OscType::String("zvd".into()), OscType::Float(8.5), OscType::Float(0.1)],
+        vec![
+            OscType::String("zvd".into()),
+            OscType::Float(8.5),
+            OscType::Float(0.1),
+        ],
     );
     std::thread::sleep(Duration::from_millis(1500));
 
@@ -86,7 +98,10 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
         100.0 * r_shaped / r_unshaped
     );
     assert!(r_unshaped > 0.1, "the unshaped move rings: {r_unshaped}");
-    assert!(r_shaped <= 0.05 * r_unshaped, "shaped {r_shaped} vs unshaped {r_unshaped}");
+    assert!(
+        r_shaped <= 0.05 * r_unshaped,
+        "shaped {r_shaped} vs unshaped {r_unshaped}"
+    );
 
     // No jump in `shaped` anywhere, the live redesign and the enable/disable included. Swapping
     // taps would step 20-40 times a normal tick's increment (REFERENCE.md section 2); the
@@ -102,13 +117,19 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
         max_step / 3.45e-3,
         at - t0
     );
-    assert!(max_step <= 1.25 * 3.45e-3, "largest step of shaped: {max_step}");
+    assert!(
+        max_step <= 1.25 * 3.45e-3,
+        "largest step of shaped: {max_step}"
+    );
     let changes: Vec<_> = log["/events"]
         .iter()
         .filter(|m| m.value["kind"] == "shaper_change")
         .map(|m| m.value.clone())
         .collect();
-    assert!(changes.iter().any(|c| c["wn"] == 8.5), "redesign logged: {changes:?}");
+    assert!(
+        changes.iter().any(|c| c["wn"] == 8.5),
+        "redesign logged: {changes:?}"
+    );
 
     // The strike: the stick's shaped command reaches its down angle at the timetag.
     let stick = series(&log, "/joint/stick/command", "shaped");
@@ -125,7 +146,10 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
         .find(|m| m.value["kind"] == "note_played")
         .expect("note_played logged");
     assert!(played.value["lateness"].as_f64().unwrap().abs() <= 0.005);
-    let not_telemetry: Vec<_> = replies.iter().filter(|m| !m.addr.ends_with("/position")).collect();
+    let not_telemetry: Vec<_> = replies
+        .iter()
+        .filter(|m| !m.addr.ends_with("/position"))
+        .collect();
     assert!(
         replies.iter().any(|m| m.addr == "/arm/note/played"),
         "the music software hears the note was played: {not_telemetry:?}"
@@ -146,7 +170,14 @@ fn the_log_has_every_topic_of_the_contract_with_its_fields() {
         ("/joint/shoulder/command", &["reference", "shaped", "goal"]),
         (
             "/joint/shoulder/state",
-            &["position", "velocity", "current", "voltage", "temperature", "hardware_error"],
+            &[
+                "position",
+                "velocity",
+                "current",
+                "voltage",
+                "temperature",
+                "hardware_error",
+            ],
         ),
         ("/joint/shoulder/link", &["angle"]),
         ("/joint/stick/command", &["reference", "shaped", "goal"]),
@@ -170,7 +201,9 @@ fn the_log_has_every_topic_of_the_contract_with_its_fields() {
         ("/log", &["timestamp", "level", "message"]),
     ];
     for (topic, keys) in fields {
-        let msgs = log.get(*topic).unwrap_or_else(|| panic!("topic {topic} missing; have {:?}", log.keys()));
+        let msgs = log
+            .get(*topic)
+            .unwrap_or_else(|| panic!("topic {topic} missing; have {:?}", log.keys()));
         let m = &msgs[0];
         assert_eq!(m.encoding, "json", "{topic}");
         for k in *keys {
@@ -180,10 +213,18 @@ fn the_log_has_every_topic_of_the_contract_with_its_fields() {
     // Per-tick commands: about one per ms.
     let n = log["/joint/shoulder/command"].len();
     assert!(n > 1200, "{n} commands in 1.5 s");
-    let rejected: Vec<_> = log["/osc/in"].iter().filter(|m| m.value["accepted"] == false).collect();
+    let rejected: Vec<_> = log["/osc/in"]
+        .iter()
+        .filter(|m| m.value["accepted"] == false)
+        .collect();
     assert_eq!(rejected.len(), 1);
-    assert!(rejected[0].value["error"].as_str().unwrap().contains("unknown address"));
-    assert!(log["/events"].iter().any(|m| m.value["kind"] == "condition" && m.value["label"] == "shaped-A"));
+    assert!(rejected[0].value["error"]
+        .as_str()
+        .unwrap()
+        .contains("unknown address"));
+    assert!(log["/events"]
+        .iter()
+        .any(|m| m.value["kind"] == "condition" && m.value["label"] == "shaped-A"));
     let last_stats = log["/stats"].last().unwrap();
     assert_eq!(last_stats.value["osc_rejected"], 1);
 }
@@ -192,19 +233,26 @@ fn the_log_has_every_topic_of_the_contract_with_its_fields() {
 fn a_pulled_cable_is_reported_and_control_resumes_from_where_the_servos_are() {
     let d = start(|_| {});
     d.send("/arm/shoulder/angle", vec![OscType::Float(0.4)]);
-    assert!(wait_for(Duration::from_secs(3), || (d.servo_position(1) - 0.4).abs() < 0.01));
+    assert!(wait_for(Duration::from_secs(3), || (d.servo_position(1)
+        - 0.4)
+        .abs()
+        < 0.01));
     let sim = &d.daemon.sim().unwrap().pty;
     sim.vanish().unwrap();
     std::thread::sleep(Duration::from_millis(300));
     let ticks_while_gone = d.daemon.ticks();
     std::thread::sleep(Duration::from_millis(200));
-    assert!(d.daemon.ticks() > ticks_while_gone, "the loop keeps ticking without a bus");
+    assert!(
+        d.daemon.ticks() > ticks_while_gone,
+        "the loop keeps ticking without a bus"
+    );
     sim.reappear().unwrap();
     let back = unix_ns();
     // Within 1 s the daemon is driving the servos again: a new move arrives at the servo.
     d.send("/arm/shoulder/angle", vec![OscType::Float(-0.3)]);
     assert!(
-        wait_for(Duration::from_secs(3), || (d.servo_position(1) + 0.3).abs() < 0.01),
+        wait_for(Duration::from_secs(3), || (d.servo_position(1) + 0.3).abs()
+            < 0.01),
         "moved after reconnection"
     );
     let replies = d.drain_replies();
@@ -215,8 +263,14 @@ fn a_pulled_cable_is_reported_and_control_resumes_from_where_the_servos_are() {
         .filter(|m| m.value["kind"] == "bus_state")
         .map(|m| m.value["state"].as_str().unwrap().to_string())
         .collect();
-    let lost = states.iter().position(|s| s == "bus disconnected").expect("disconnect logged");
-    assert!(states[lost..].iter().any(|s| s == "bus connected"), "{states:?}");
+    let lost = states
+        .iter()
+        .position(|s| s == "bus disconnected")
+        .expect("disconnect logged");
+    assert!(
+        states[lost..].iter().any(|s| s == "bus connected"),
+        "{states:?}"
+    );
     let reconnect_at = log["/events"]
         .iter()
         .filter(|m| m.value["kind"] == "bus_state" && m.value["state"] == "bus connected")
@@ -224,13 +278,25 @@ fn a_pulled_cable_is_reported_and_control_resumes_from_where_the_servos_are() {
         .max()
         .unwrap();
     let reconnected_after = reconnect_at.saturating_sub(back) as f64 * 1e-9;
-    eprintln!("reconnected {:.0} ms after the port came back", reconnected_after * 1e3);
+    eprintln!(
+        "reconnected {:.0} ms after the port came back",
+        reconnected_after * 1e3
+    );
     assert!(reconnected_after <= 1.0, "{reconnected_after} s");
-    assert!(replies.iter().any(|m| m.addr == "/arm/error"), "the music software is told");
+    assert!(
+        replies.iter().any(|m| m.addr == "/arm/error"),
+        "the music software is told"
+    );
     // No snap on reconnection: the goal restarts at the servo's present position.
     let goals = series(&log, "/joint/shoulder/command", "shaped");
-    let max_step = goals.windows(2).map(|w| (w[1].1 - w[0].1).abs()).fold(0.0, f64::max);
-    assert!(max_step <= 3.45e-3 * (1.0 + 1e-9), "largest step {max_step}");
+    let max_step = goals
+        .windows(2)
+        .map(|w| (w[1].1 - w[0].1).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        max_step <= 3.45e-3 * (1.0 + 1e-9),
+        "largest step {max_step}"
+    );
 }
 
 #[test]
@@ -247,7 +313,14 @@ fn a_servo_hardware_error_is_logged_reported_and_the_others_hold() {
         .find(|m| m.value["kind"] == "fault")
         .expect("fault logged");
     assert_eq!(fault.value["joint"], "elbow");
-    assert!(fault.value["message"].as_str().unwrap().contains("overload"), "{}", fault.value);
+    assert!(
+        fault.value["message"]
+            .as_str()
+            .unwrap()
+            .contains("overload"),
+        "{}",
+        fault.value
+    );
     let hw: Vec<_> = series(&log, "/joint/elbow/state", "hardware_error");
     assert!(hw.iter().any(|(_, e)| *e == 32.0));
     assert!(

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use rosc::{OscBundle, OscMessage, OscPacket, OscType};
@@ -20,7 +21,7 @@ pub struct SimDaemon {
     _serial: std::sync::MutexGuard<'static, ()>,
     pub daemon: Daemon,
     pub osc: SocketAddr,
-    pub replies: UdpSocket,
+    replies: Arc<Mutex<Vec<OscMessage>>>,
     pub sender: UdpSocket,
     pub dir: tempfile::TempDir,
 }
@@ -39,9 +40,28 @@ pub fn start(edit: impl FnOnce(&mut Config)) -> SimDaemon {
     let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     thirdarm_daemon::cli::init_tracing();
     let dir = tempfile::tempdir().unwrap();
-    let replies = UdpSocket::bind("127.0.0.1:0").unwrap();
-    replies.set_nonblocking(true).unwrap();
-    let mut cfg = sim_config(dir.path(), replies.local_addr().unwrap());
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_millis(20)))
+        .unwrap();
+    let mut cfg = sim_config(dir.path(), socket.local_addr().unwrap());
+    // Collect replies as they come (telemetry alone would overflow the socket's buffer).
+    let replies = Arc::new(Mutex::new(Vec::new()));
+    {
+        let replies = Arc::downgrade(&replies);
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            while let Some(r) = replies.upgrade() {
+                if let Ok(n) = socket.recv(&mut buf) {
+                    if let Ok((_, p)) = rosc::decoder::decode_udp(&buf[..n]) {
+                        let mut v = Vec::new();
+                        flatten(p, &mut v);
+                        r.lock().unwrap().extend(v);
+                    }
+                }
+            }
+        });
+    }
     edit(&mut cfg);
     let daemon = Daemon::start(
         cfg,
@@ -106,17 +126,9 @@ impl SimDaemon {
             .with_bus(|b| b.servo(id).unwrap().position_rad())
     }
 
-    /// Every OSC reply queued on the reply socket now (telemetry streams in at 50 Hz, so this
-    /// takes what is there and returns).
+    /// Every OSC reply received since the last call.
     pub fn drain_replies(&self) -> Vec<OscMessage> {
-        let mut out = Vec::new();
-        let mut buf = [0u8; 4096];
-        while let Ok(n) = self.replies.recv(&mut buf) {
-            if let Ok((_, p)) = rosc::decoder::decode_udp(&buf[..n]) {
-                flatten(p, &mut out);
-            }
-        }
-        out
+        std::mem::take(&mut *self.replies.lock().unwrap())
     }
 }
 
@@ -163,14 +175,21 @@ pub fn read_mcap(path: &Path) -> BTreeMap<String, Vec<Logged>> {
     let mut out: BTreeMap<String, Vec<Logged>> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let Ok(m) = m else { break };
-        let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
-        out.entry(m.channel.topic.clone()).or_default().push(Logged {
-            log_time: m.log_time,
-            publish_time: m.publish_time,
-            schema,
-            encoding: m.channel.message_encoding.clone(),
-            value: serde_json::from_slice(&m.data).unwrap(),
-        });
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default();
+        out.entry(m.channel.topic.clone())
+            .or_default()
+            .push(Logged {
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+                schema,
+                encoding: m.channel.message_encoding.clone(),
+                value: serde_json::from_slice(&m.data).unwrap(),
+            });
     }
     out
 }

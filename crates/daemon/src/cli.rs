@@ -37,6 +37,9 @@ enum Command {
 pub enum CmdError {
     /// The user's input is invalid (a value out of range, a bad file): exit 2.
     Invalid(String),
+    /// A diagnostic that already says where, compiler style (`file:line:col: message`):
+    /// printed as it is, exit 2.
+    Diagnostic(String),
     /// The job itself failed (I/O, hardware): exit 1.
     Failed(anyhow::Error),
 }
@@ -84,6 +87,10 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(CmdError::Invalid(msg)) => {
             eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Err(CmdError::Diagnostic(msg)) => {
+            eprintln!("{msg}");
             ExitCode::from(2)
         }
         Err(CmdError::Failed(e)) => {

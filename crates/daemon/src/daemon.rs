@@ -143,8 +143,13 @@ impl Daemon {
         let bus = open_bus(&port, &cfg, use_sim, &shared)?;
 
         let telemetry = Arc::new(Telemetry::new(cfg.joints.len()));
-        let server = osc::spawn(&cfg, commands_tx, Arc::new(logger.sender()), telemetry.clone())
-            .with_context(|| format!("cannot listen for OSC on {}", cfg.osc.listen))?;
+        let server = osc::spawn(
+            &cfg,
+            commands_tx,
+            Arc::new(logger.sender()),
+            telemetry.clone(),
+        )
+        .with_context(|| format!("cannot listen for OSC on {}", cfg.osc.listen))?;
         let _ = replier.set(server.replier());
 
         let core = ControlCore::new(&cfg).context("cannot design the configured shapers")?;
@@ -175,12 +180,14 @@ impl Daemon {
                             }
                         },
                     );
-                    let telemetry_fn = Box::new(move |joint: usize, _shaped: f64, position: Option<f64>| {
-                        if let Some(p) = position {
-                            telemetry.set_position(JointIndex::new(joint), p);
-                        }
-                    });
-                    ControlLoop::new(params, core, bus, records, shared, commands, telemetry_fn).run()
+                    let telemetry_fn =
+                        Box::new(move |joint: usize, _shaped: f64, position: Option<f64>| {
+                            if let Some(p) = position {
+                                telemetry.set_position(JointIndex::new(joint), p);
+                            }
+                        });
+                    ControlLoop::new(params, core, bus, records, shared, commands, telemetry_fn)
+                        .run()
                 })?
         };
 
@@ -330,7 +337,10 @@ fn apply(
             zeta,
             impulses,
         } => {
-            if core.redesign(joint, kind, wn, zeta, impulses, emit).is_err() {
+            if core
+                .redesign(joint, kind, wn, zeta, impulses, emit)
+                .is_err()
+            {
                 emit(RtEvent::Fault {
                     joint: Some(joint.get() as u8),
                     fault: Fault::ShaperTooLong,

@@ -46,7 +46,8 @@ pub fn request_realtime(priority: i32) -> RtGrant {
             sched_priority: priority,
         };
         // SAFETY: plain syscall wrapper on the current thread with a valid parameter struct.
-        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let rc =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if rc == 0 {
             Ok(priority)
         } else {
@@ -143,7 +144,11 @@ mod tests {
         sleep_until_ns(deadline);
         let woke = monotonic_ns();
         assert!(woke >= deadline, "woke {} ns early", deadline - woke);
-        assert!(woke - deadline < 50_000_000, "woke {} ns late", woke - deadline);
+        assert!(
+            woke - deadline < 50_000_000,
+            "woke {} ns late",
+            woke - deadline
+        );
     }
 
     #[test]

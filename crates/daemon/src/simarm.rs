@@ -74,7 +74,7 @@ impl ElasticMount {
 
 impl HornLoad for ElasticMount {
     fn step(&mut self, dt: f64, horn: f64, _horn_velocity: f64) -> f64 {
-        if !(dt > 0.0) {
+        if dt.is_nan() || dt <= 0.0 {
             return 0.0;
         }
         let model = self.model;
@@ -177,6 +177,9 @@ mod tests {
     fn spring_pulls_the_horn_towards_the_link() {
         let (mut m, _link) = ElasticMount::new(9.62, 0.1, 0.0, None).unwrap();
         let tau = m.step(1e-3, 0.5, 0.0);
-        assert!(tau < 0.0, "the link lags behind the horn, so it pulls back: {tau}");
+        assert!(
+            tau < 0.0,
+            "the link lags behind the horn, so it pulls back: {tau}"
+        );
     }
 }

@@ -160,3 +160,48 @@ fn the_forced_response_fit_reports_the_servo_delay() {
     }
     assert!((id.wn / WN - 1.0).abs() < 0.002, "{}", id.wn);
 }
+
+#[test]
+fn without_a_joint_name_the_one_with_a_link_topic_is_fitted() {
+    let (t, c, y) = step_train(WN, ZETA, &STEPS, 31.0, 200.0, 1e-3, 7);
+    let still = vec![0.0; t.len()];
+    let bytes = write_log(&[
+        SynthJoint {
+            name: "elbow",
+            t: &t,
+            command: &still,
+            link: None,
+            position: Some(&still),
+        },
+        SynthJoint {
+            name: "shoulder",
+            t: &t,
+            command: &c,
+            link: Some(&y),
+            position: Some(&y),
+        },
+    ])
+    .unwrap();
+    let rec = read(&bytes);
+    assert_eq!(identify(&rec, None, Method::Nls).unwrap().joint, "shoulder");
+    // Two joints with only servo states: the user must choose.
+    let bytes = write_log(&[
+        SynthJoint {
+            name: "elbow",
+            t: &t,
+            command: &still,
+            link: None,
+            position: Some(&still),
+        },
+        SynthJoint {
+            name: "shoulder",
+            t: &t,
+            command: &c,
+            link: None,
+            position: Some(&y),
+        },
+    ])
+    .unwrap();
+    let err = identify(&read(&bytes), None, Method::Nls).unwrap_err();
+    assert!(matches!(err, IdentError::AmbiguousJoint { .. }), "{err}");
+}

@@ -6,7 +6,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use crate::cli::CmdResult;
+use crate::cli::{CmdError, CmdResult};
 use crate::config::{BusPort, Config, ConfigError};
 
 /// Arguments of `thirdarm check-config`.
@@ -23,12 +23,7 @@ pub fn run(args: Args) -> CmdResult {
             print!("{summary}");
             Ok(())
         }
-        Err(e) => {
-            // The diagnostic is the whole message, compiler style; `CmdError::Invalid` would
-            // prefix it with "error: ", so report here and exit with the same code (2).
-            eprintln!("{e}");
-            std::process::exit(2)
-        }
+        Err(e) => Err(CmdError::Diagnostic(e.to_string())),
     }
 }
 

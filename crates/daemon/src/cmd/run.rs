@@ -55,15 +55,13 @@ pub struct Args {
 /// Run the daemon.
 pub fn run(args: Args) -> CmdResult {
     let mut cfg = match &args.config {
-        Some(path) => Config::load(path).map_err(|e| CmdError::Invalid(e.to_string()))?,
+        Some(path) => Config::load(path).map_err(|e| CmdError::Diagnostic(e.to_string()))?,
         None if args.sim => Config::builtin_sim(),
-        None => {
-            return Err(CmdError::Invalid(
-                "no configuration: give --config FILE (see config/thirdarm.toml), or --sim for the \
+        None => return Err(CmdError::Invalid(
+            "no configuration: give --config FILE (see config/thirdarm.toml), or --sim for the \
                  simulated arm"
-                    .into(),
-            ))
-        }
+                .into(),
+        )),
     };
     if let Some(d) = args.log_dir {
         cfg.log.dir = d;

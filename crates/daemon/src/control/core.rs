@@ -86,7 +86,8 @@ impl ControlCore {
         for j in &cfg.joints {
             let (design, kind, wn, zeta, enabled) = match j.shaper {
                 Some(s) => (
-                    config::design(s.kind, s.wn, s.zeta, s.vtol).map_err(|e| anyhow::anyhow!("joint {}: {}", j.name, e.message()))?,
+                    config::design(s.kind, s.wn, s.zeta, s.vtol)
+                        .map_err(|e| anyhow::anyhow!("joint {}: {}", j.name, e.message()))?,
                     Some(s.kind),
                     s.wn,
                     s.zeta,
@@ -94,8 +95,12 @@ impl ControlCore {
                 ),
                 None => (Impulses::IDENTITY, None, 0.0, 0.0, false),
             };
-            let mut shaper =
-                StreamingShaper::new(vec![0.0; ring].into_boxed_slice(), rate, Split::Linear, design)?;
+            let mut shaper = StreamingShaper::new(
+                vec![0.0; ring].into_boxed_slice(),
+                rate,
+                Split::Linear,
+                design,
+            )?;
             if !enabled {
                 shaper.set_enabled(false);
             }
@@ -169,7 +174,13 @@ impl ControlCore {
     }
 
     /// Move `joint` to `angle` at `velocity` (default and cap: the joint's max velocity).
-    pub fn move_to(&mut self, joint: usize, angle: f64, velocity: Option<f64>, emit: &mut dyn FnMut(RtEvent)) {
+    pub fn move_to(
+        &mut self,
+        joint: usize,
+        angle: f64,
+        velocity: Option<f64>,
+        emit: &mut dyn FnMut(RtEvent),
+    ) {
         let j = &mut self.joints[joint];
         let v = velocity.map_or(j.max_velocity, |v| v.abs().min(j.max_velocity));
         let to = angle.clamp(j.min, j.max);
@@ -212,7 +223,12 @@ impl ControlCore {
 
     /// Switch shaping on or off, on one joint or on all that have a shaper. Takes effect without
     /// a jump.
-    pub fn set_shaping(&mut self, joint: Option<JointIndex>, enabled: bool, emit: &mut dyn FnMut(RtEvent)) {
+    pub fn set_shaping(
+        &mut self,
+        joint: Option<JointIndex>,
+        enabled: bool,
+        emit: &mut dyn FnMut(RtEvent),
+    ) {
         for (i, j) in self.joints.iter_mut().enumerate() {
             if joint.is_some_and(|k| k.get() != i) || j.kind.is_none() {
                 continue;
@@ -261,7 +277,14 @@ impl ControlCore {
 
     /// Play MIDI `note` (velocity 0 = note-off, which a strike ignores: it returns by itself),
     /// landing its strike at `due_ns` (core time) or as soon as it can.
-    pub fn note(&mut self, note: u8, velocity: u8, due_ns: Option<u64>, now_ns: u64, emit: &mut dyn FnMut(RtEvent)) {
+    pub fn note(
+        &mut self,
+        note: u8,
+        velocity: u8,
+        due_ns: Option<u64>,
+        now_ns: u64,
+        emit: &mut dyn FnMut(RtEvent),
+    ) {
         let Some(map) = self.notes.iter().position(|n| n.note == note) else {
             emit(RtEvent::Fault {
                 joint: None,
@@ -366,7 +389,10 @@ impl ControlCore {
                 }
             }
             Action::StrikeDown {
-                note, due_ns, joint, ..
+                note,
+                due_ns,
+                joint,
+                ..
             } => {
                 let Some(strike) = self.notes[note as usize].strike else {
                     return;
@@ -409,7 +435,12 @@ mod tests {
         (c, cfg)
     }
 
-    fn run(c: &mut ControlCore, from_ms: u64, ticks: u64, events: &mut Vec<RtEvent>) -> Vec<JointOutput> {
+    fn run(
+        c: &mut ControlCore,
+        from_ms: u64,
+        ticks: u64,
+        events: &mut Vec<RtEvent>,
+    ) -> Vec<JointOutput> {
         let mut outs = Vec::new();
         for k in 0..ticks {
             c.tick((from_ms + k) * MS, &mut |e| events.push(e));

@@ -41,7 +41,9 @@ pub enum Action {
 impl Action {
     fn at_ns(&self) -> u64 {
         match *self {
-            Action::Pose { at_ns, .. } | Action::StrikeDown { at_ns, .. } | Action::StrikeUp { at_ns, .. } => at_ns,
+            Action::Pose { at_ns, .. }
+            | Action::StrikeDown { at_ns, .. }
+            | Action::StrikeUp { at_ns, .. } => at_ns,
         }
     }
 }
@@ -167,7 +169,10 @@ mod tests {
     fn full_schedule_refuses_instead_of_overwriting() {
         let mut s = Schedule::new();
         for i in 0..CAPACITY {
-            assert!(s.push(Action::Pose { at_ns: i as u64, note: 0 }));
+            assert!(s.push(Action::Pose {
+                at_ns: i as u64,
+                note: 0
+            }));
         }
         assert!(!s.push(Action::Pose { at_ns: 0, note: 9 }));
         assert_eq!(s.pop_due(0), Some(Action::Pose { at_ns: 0, note: 0 }));

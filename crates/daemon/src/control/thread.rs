@@ -72,7 +72,8 @@ pub struct BusRequests {
 }
 
 /// Applies the commands queued since the last tick: `(core, requests, now_ns core time, emit)`.
-pub type CommandFn<'a> = dyn FnMut(&mut ControlCore, &mut BusRequests, u64, &mut dyn FnMut(RtEvent)) + Send + 'a;
+pub type CommandFn<'a> =
+    dyn FnMut(&mut ControlCore, &mut BusRequests, u64, &mut dyn FnMut(RtEvent)) + Send + 'a;
 /// Publishes a joint's shaped command and measured position for telemetry: `(joint, shaped, position)`.
 pub type TelemetryFn<'a> = dyn FnMut(usize, f64, Option<f64>) + Send + 'a;
 
@@ -138,7 +139,10 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
         // Largest group of servos whose sync read fits in a tick beside the goal write.
         let tick_us = 1e6 / f64::from(params.rate_hz);
         let budget = 0.8 * tick_us - link.write_time_us(n);
-        let per_group = (1..=n).rev().find(|&k| link.read_time_us(k) <= budget).unwrap_or(1);
+        let per_group = (1..=n)
+            .rev()
+            .find(|&k| link.read_time_us(k) <= budget)
+            .unwrap_or(1);
         let groups = n.div_ceil(per_group).max(1);
         Self {
             core,
@@ -317,7 +321,10 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             if let Ok((lo, hi)) = self.link.position_limits(id) {
                 self.core.set_servo_limits(i, lo, hi);
             }
-            if !self.link.ensure_return_delay(id, self.params.return_delay_us)? {
+            if !self
+                .link
+                .ensure_return_delay(id, self.params.return_delay_us)?
+            {
                 let t = self.unix(rt::monotonic_ns());
                 self.event(
                     t,
@@ -363,11 +370,9 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
                 if self.startup().is_ok() {
                     self.event(t, RtEvent::Bus(BusState::TorqueOn));
                 }
-            } else if !on && self.torque {
-                if self.link.set_torque(&self.ids, false).is_ok() {
-                    self.torque = false;
-                    self.event(t, RtEvent::Bus(BusState::TorqueOff));
-                }
+            } else if !on && self.torque && self.link.set_torque(&self.ids, false).is_ok() {
+                self.torque = false;
+                self.event(t, RtEvent::Bus(BusState::TorqueOff));
             }
         }
 
@@ -406,7 +411,10 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             let n = self.ids.len();
             let per = n.div_ceil(self.groups);
             let (a, b) = (g * per, ((g + 1) * per).min(n));
-            if let Err(e) = self.link.read_states(&self.ids[a..b], &mut self.readings[a..b]) {
+            if let Err(e) = self
+                .link
+                .read_states(&self.ids[a..b], &mut self.readings[a..b])
+            {
                 return self.lost(now, e);
             }
             for i in a..b {

@@ -46,7 +46,8 @@ impl McapFile {
         t_ns: u64,
     ) -> anyhow::Result<Self> {
         let bytes = Arc::new(AtomicU64::new(0));
-        let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let file =
+            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")

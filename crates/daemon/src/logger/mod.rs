@@ -144,7 +144,12 @@ impl crate::osc::OscSink for LogSender {
             msg,
         });
     }
-    fn link(&self, log_time_ns: u64, joint: crate::config::JointIndex, msg: ident::logformat::LinkMsg) {
+    fn link(
+        &self,
+        log_time_ns: u64,
+        joint: crate::config::JointIndex,
+        msg: ident::logformat::LinkMsg,
+    ) {
         self.send(Record::Link {
             t_ns: log_time_ns,
             joint: joint.get(),
@@ -316,12 +321,23 @@ impl Worker {
         let mut n = 1;
         while path.exists() {
             n += 1;
-            path = self.cfg.dir.join(name.replace(".mcap", &format!("_{n}.mcap")));
+            path = self
+                .cfg
+                .dir
+                .join(name.replace(".mcap", &format!("_{n}.mcap")));
         }
-        match McapFile::create(&path, &self.cfg.joints, &self.cfg.config_json, crate::rt::unix_ns()) {
+        match McapFile::create(
+            &path,
+            &self.cfg.joints,
+            &self.cfg.config_json,
+            crate::rt::unix_ns(),
+        ) {
             Ok(f) => {
                 if self.failed_at.take().is_some() {
-                    (self.notify)(Notice::Error(&format!("logging resumed in {}", path.display())));
+                    (self.notify)(Notice::Error(&format!(
+                        "logging resumed in {}",
+                        path.display()
+                    )));
                 }
                 self.files.push(path.clone());
                 if let Ok(mut g) = self.current.lock() {
@@ -336,7 +352,9 @@ impl Worker {
     fn close(&mut self) {
         if let Some(f) = self.file.take() {
             if let Err(e) = f.finish() {
-                (self.notify)(Notice::Error(&format!("log file could not be finished: {e:#}")));
+                (self.notify)(Notice::Error(&format!(
+                    "log file could not be finished: {e:#}"
+                )));
             }
         }
         if let Ok(mut g) = self.current.lock() {
@@ -345,10 +363,9 @@ impl Worker {
     }
 
     fn rotate_if_big(&mut self) {
-        let big = self
-            .file
-            .as_ref()
-            .is_some_and(|f| self.cfg.rotate_bytes > 0 && f.bytes_written() >= self.cfg.rotate_bytes);
+        let big = self.file.as_ref().is_some_and(|f| {
+            self.cfg.rotate_bytes > 0 && f.bytes_written() >= self.cfg.rotate_bytes
+        });
         if big {
             self.close();
             self.open();
@@ -389,8 +406,12 @@ impl Worker {
             RtRecord::Command { t_ns, joint, msg } => {
                 self.with_file(|f| f.command(joint.into(), t_ns, &msg))
             }
-            RtRecord::State { t_ns, joint, msg } => self.with_file(|f| f.state(joint.into(), t_ns, &msg)),
-            RtRecord::Link { t_ns, joint, angle } => self.with_file(|f| f.link(joint.into(), t_ns, angle)),
+            RtRecord::State { t_ns, joint, msg } => {
+                self.with_file(|f| f.state(joint.into(), t_ns, &msg))
+            }
+            RtRecord::Link { t_ns, joint, angle } => {
+                self.with_file(|f| f.link(joint.into(), t_ns, angle))
+            }
             RtRecord::Stats { t_ns, stats } => {
                 let msg = StatsMsg {
                     ticks: stats.ticks,
@@ -411,7 +432,10 @@ impl Worker {
                     (record::RtEvent::NotePlayed { note, lateness_s }, _) => {
                         (self.notify)(Notice::NotePlayed { note, lateness_s })
                     }
-                    (record::RtEvent::Fault { .. }, ident::logformat::EventMsg::Fault { joint, message }) => {
+                    (
+                        record::RtEvent::Fault { .. },
+                        ident::logformat::EventMsg::Fault { joint, message },
+                    ) => {
                         let text = match joint {
                             Some(j) => format!("{j}: {message}"),
                             None => message.clone(),

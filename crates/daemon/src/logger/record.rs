@@ -182,11 +182,14 @@ impl Fault {
             Fault::BadReply => "corrupt or failed reply from servo".into(),
             Fault::NoteQueueFull(n) => format!("note {n} dropped: too many notes pending"),
             Fault::UnknownNote(n) => format!("note {n} is not in the note map"),
-            Fault::ReturnDelayDiffers => "return delay differs from bus.return_delay_us and torque is on; \
+            Fault::ReturnDelayDiffers => {
+                "return delay differs from bus.return_delay_us and torque is on; \
                  switch torque off (/arm/torque 0) and back on to set it"
-                .into(),
+                    .into()
+            }
             Fault::ShaperTooLong => {
-                "shaper redesign refused: longer than the delay line; the previous shaper stays".into()
+                "shaper redesign refused: longer than the delay line; the previous shaper stays"
+                    .into()
             }
         }
     }
@@ -205,7 +208,12 @@ pub fn hardware_error_words(bits: u8) -> String {
 impl RtEvent {
     /// The `/events` message, with joint indices turned into names.
     pub fn to_msg(self, joints: &[String]) -> EventMsg {
-        let name = |j: JointIx| joints.get(j as usize).cloned().unwrap_or_else(|| format!("#{j}"));
+        let name = |j: JointIx| {
+            joints
+                .get(j as usize)
+                .cloned()
+                .unwrap_or_else(|| format!("#{j}"))
+        };
         match self {
             RtEvent::Move {
                 joint,
@@ -261,7 +269,11 @@ mod tests {
 
     #[test]
     fn records_stay_small_enough_for_a_deep_queue() {
-        assert!(std::mem::size_of::<RtRecord>() <= 72, "{}", std::mem::size_of::<RtRecord>());
+        assert!(
+            std::mem::size_of::<RtRecord>() <= 72,
+            "{}",
+            std::mem::size_of::<RtRecord>()
+        );
     }
 
     #[test]
