@@ -1,2 +1,86 @@
-//! Benchmarks of `daemon`.
-fn main() {}
+//! Benchmarks of the daemon's hot paths: one control tick of the core for the 3rdArm's 4 joints
+//! (ramps, shapers, schedule), and the logger's cost per logged message (JSON + MCAP + zstd).
+//!
+//! Run: `cargo bench --bench daemon -- --warm-up-time 1 --measurement-time 3`.
+//! Loop jitter and OSC-to-bus latency are measured on the running daemon instead:
+//! `scripts/loop-report.sh` (see README).
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use ident::logformat::{CommandMsg, StateMsg};
+use thirdarm_daemon::config::Config;
+use thirdarm_daemon::control::core::ControlCore;
+use thirdarm_daemon::logger::McapFile;
+
+fn core_tick(c: &mut Criterion) {
+    let cfg = Config::builtin_sim();
+    let mut core = ControlCore::new(&cfg).unwrap();
+    core.reset_to(&[0.0; 4]);
+    let mut now = 0u64;
+    let mut sink = |_e| {};
+    c.bench_function("control core tick, 4 joints, moving", |b| {
+        b.iter(|| {
+            now += 1_000_000;
+            // Keep every joint moving so that no shaper takes its settled shortcut.
+            if now % 500_000_000 == 0 {
+                let target = if (now / 500_000_000) % 2 == 0 {
+                    0.5
+                } else {
+                    -0.5
+                };
+                for j in 0..4 {
+                    core.move_to(j, target, None, &mut sink);
+                }
+            }
+            core.tick(black_box(now), &mut sink);
+            black_box(core.output(0));
+        })
+    });
+}
+
+fn logger_write(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let joints: Vec<String> = ["shoulder", "elbow", "wrist", "stick"]
+        .map(String::from)
+        .to_vec();
+    let mut f = McapFile::create(
+        &dir.path().join("bench.mcap"),
+        &joints,
+        &serde_json::json!({}),
+        0,
+    )
+    .unwrap();
+    let mut t = 0u64;
+    c.bench_function("log one tick: 4 commands (JSON, MCAP, zstd)", |b| {
+        b.iter(|| {
+            t += 1_000_000;
+            for j in 0..4 {
+                let msg = CommandMsg {
+                    reference: 0.1 + j as f64,
+                    shaped: 0.09 + (t % 977) as f64 * 1e-6,
+                    goal: 2048 + (t % 101) as i32,
+                };
+                f.command(j, t, black_box(&msg)).unwrap();
+            }
+        })
+    });
+    c.bench_function("log one state message", |b| {
+        b.iter(|| {
+            t += 1_000_000;
+            let msg = StateMsg {
+                position: (t % 4096) as f64 * 1.5e-3,
+                velocity: 0.2,
+                current: -0.0336,
+                voltage: 12.1,
+                temperature: 41.0,
+                hardware_error: 0,
+            };
+            f.state(0, t, black_box(&msg)).unwrap();
+        })
+    });
+    f.finish().unwrap();
+}
+
+criterion_group!(benches, core_tick, logger_write);
+criterion_main!(benches);

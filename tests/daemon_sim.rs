@@ -47,16 +47,16 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
     let t1 = unix_ns() as f64 * 1e-9;
 
     // 2. The same move back, unshaped.
-    // Switching hands over within the shaper's duration (0.66 s).
+    // Switching hands over without a jump, over 5 x the change of group delay (1.4 s).
     d.send("/arm/shaper/enable", vec![OscType::Int(0)]);
-    std::thread::sleep(Duration::from_millis(1000));
+    std::thread::sleep(Duration::from_millis(1500));
     d.send("/arm/shoulder/angle", vec![OscType::Float(0.0)]);
     std::thread::sleep(Duration::from_millis(3500));
     let t2 = unix_ns() as f64 * 1e-9;
 
     // 3. Shaped again, and redesigned while moving.
     d.send("/arm/shaper/enable", vec![OscType::Int(1)]);
-    std::thread::sleep(Duration::from_millis(1000));
+    std::thread::sleep(Duration::from_millis(1500));
     d.send("/arm/shoulder/angle", vec![OscType::Float(1.0)]);
     std::thread::sleep(Duration::from_millis(150));
     d.send(

@@ -176,6 +176,7 @@ impl Daemon {
                               now: u64,
                               emit: &mut dyn FnMut(RtEvent)| {
                             while let Ok(t) = commands_rx.pop() {
+                                req.oldest_received.get_or_insert(t.received);
                                 apply(core, req, t.command, now, offset, emit);
                             }
                         },
@@ -249,6 +250,7 @@ impl Daemon {
                 ticks: 0,
                 overruns: 0,
                 jitter: Default::default(),
+                command_latency: Default::default(),
                 bus_errors: 0,
                 timeouts: 0,
             });

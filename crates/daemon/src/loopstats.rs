@@ -78,7 +78,13 @@ impl JitterHistogram {
             for (i, &n) in self.bins.iter().enumerate() {
                 seen += u64::from(n);
                 if seen >= rank {
-                    return ((i + 1) as f64).min(self.max_ns as f64 / 1000.0);
+                    // The last bin holds everything above the histogram: its edge is the max.
+                    let edge = if i == HISTOGRAM_US {
+                        f64::INFINITY
+                    } else {
+                        (i + 1) as f64
+                    };
+                    return edge.min(self.max_ns as f64 / 1000.0);
                 }
             }
             self.max_ns as f64 / 1000.0

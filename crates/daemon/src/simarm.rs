@@ -16,9 +16,20 @@ use shaper::{DiscretePlant, Hold, SecondOrder};
 use crate::config::Config;
 use crate::logger::{LogSender, Record};
 
-/// Inertia of the links on the mount seen at the shoulder, kg·m² (small against the servo, so the
-/// horn follows its goal and the mode seen from the command is the mount's).
-pub const LINK_INERTIA: f64 = 0.02;
+/// Inertia of the links on the mount seen at the shoulder, kg·m²: it scales the spring's pull on
+/// the horn, `J wn^2 (th - u)`, which exists so that present current shows the load.
+///
+/// The configured mount is the mode seen *from the command*, which is what the paper's forced
+/// identification measured on the real arm (the servo's own compliance included). Here the pull
+/// works against the simulated servo's position loop (default P gain 850: about 29 N·m/rad at
+/// the horn), so the horn gives way, and the mode seen from the command is the mount in series
+/// with that loop: `wn' ~ wn sqrt(K / (K + J wn^2))`, with the motor's back-EMF adding damping.
+/// Measured on the virtual clock (`the_mode_seen_from_the_command_is_the_configured_mount`,
+/// mount 9.62 rad/s, 0.094): J = 0.02 gives 9.348, 0.1053 (-2.8 %, +12 %); the bias is linear in
+/// J, -0.14 % on wn and +0.64 % on zeta per 0.001 kg·m². At 5e-4 it is -0.07 % and +0.3 %,
+/// below what a 3 s record resolves, while the horn still moves by about one tick and the load
+/// still shows in current.
+pub const LINK_INERTIA: f64 = 5e-4;
 /// Name of the simulator's serving thread (given by the `dynamixel` crate).
 pub const SERVER_THREAD: &str = "dxl-pty-sim";
 /// Rate of the simulated IMU, Hz.
@@ -171,6 +182,58 @@ mod tests {
         let period = crossings[2] - crossings[1];
         assert!((period - 0.6564).abs() < 1e-3, "period {period}");
         assert!((link.get() - 1.0).abs() < 0.05);
+    }
+
+    /// The shoulder's servo on the virtual clock with the mount on its horn, fed the daemon's
+    /// unshaped 1.45 rad ramp at 3.45 rad/s one goal per 1 ms tick, as the daemon does; the
+    /// ringing of the link after the move, fitted as `ident` fits a forced segment, is the
+    /// configured mount, and the horn holds its goal.
+    #[test]
+    fn the_mode_seen_from_the_command_is_the_configured_mount() {
+        use dynamixel::sim::SimBus;
+        use dynamixel::table::{self, mx64};
+        let (wn, zeta, target) = (9.62, 0.094, 1.45);
+        let (m, link) = ElasticMount::new(wn, zeta, 0.0, None).unwrap();
+        let mut bus = SimBus::new(&[SimServoConfig::mx64(1)], 4_000_000);
+        assert!(bus.set_load(1, Box::new(m)));
+        fn servo(b: &mut SimBus) -> &mut dynamixel::sim::SimServo {
+            b.servo_mut(1).unwrap()
+        }
+        servo(&mut bus).apply_write(mx64::TORQUE_ENABLE.address, &[1]);
+        let (mut t, mut y, mut horn) = (Vec::new(), Vec::new(), Vec::new());
+        let mut command = 0.0f64;
+        for k in 0..3500 {
+            command = (command + 3.45e-3).min(target);
+            let goal = table::rad_to_ticks(command).unwrap().to_le_bytes();
+            servo(&mut bus).apply_write(mx64::GOAL_POSITION.address, &goal);
+            bus.advance(std::time::Duration::from_millis(1));
+            t.push(k as f64 * 1e-3);
+            y.push(link.get());
+            horn.push(bus.servo(1).unwrap().position_rad());
+        }
+        // The ramp ends at 0.42 s and the servo follows about 30 ms later: fit from 0.9 s.
+        let from = 900;
+        let fit = ident::nls::fit(&t[from..], &y[from..]).unwrap();
+        eprintln!(
+            "VIRT {} {} {} {}",
+            fit.mode.wn, fit.mode.zeta, fit.residual_std, fit.r1
+        );
+        assert!(fit.amplitude > 0.2, "the move rings: {}", fit.amplitude);
+        assert!(
+            (fit.mode.wn / wn - 1.0).abs() < 1e-3,
+            "wn {} vs the mount's {wn}",
+            fit.mode.wn
+        );
+        assert!(
+            (fit.mode.zeta / zeta - 1.0).abs() < 5e-3,
+            "zeta {} vs the mount's {zeta}",
+            fit.mode.zeta
+        );
+        let sway = horn[from..]
+            .iter()
+            .map(|h| (h - target).abs())
+            .fold(0.0, f64::max);
+        assert!(sway < 2e-3, "the horn gives way by {sway} rad");
     }
 
     #[test]

@@ -165,6 +165,13 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
         f.osc.rejected,
         100.0 * f.logger_cpu_s / f.ran_for.as_secs_f64().max(1e-9)
     );
+    let l = &r.command_latency;
+    if l.count > 0 {
+        eprintln!(
+            "OSC in -> sync write out: {} commands, p50 {:.0} us, p99 {:.0} us, max {:.0} us",
+            l.count, l.p50_us, l.p99_us, l.max_us
+        );
+    }
     for p in &f.logs {
         eprintln!("log: {}", p.display());
     }
@@ -182,6 +189,10 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
             "osc_received": f.osc.received,
             "osc_rejected": f.osc.rejected,
             "logger_cpu_s": f.logger_cpu_s,
+            "latency_count": l.count,
+            "latency_p50_us": l.p50_us,
+            "latency_p99_us": l.p99_us,
+            "latency_max_us": l.max_us,
             "logs": f.logs,
         });
         std::fs::write(path, serde_json::to_string_pretty(&v)?)?;

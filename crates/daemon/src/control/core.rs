@@ -476,11 +476,12 @@ mod tests {
         let (mut c, _) = core();
         let mut ev = Vec::new();
         run(&mut c, 0, 500, &mut ev);
-        // A switch hands over gradually (over the shaper's duration, 0.66 s here): no jump.
+        // A switch hands over gradually, without a jump: over five times the change of group
+        // delay (5 x 0.277 s for ZVD to none).
         c.set_shaping(None, false, &mut |e| ev.push(e));
-        run(&mut c, 500, 1000, &mut ev);
+        run(&mut c, 500, 1500, &mut ev);
         c.move_to(0, 1.45, None, &mut |e| ev.push(e));
-        let outs = run(&mut c, 1500, 1000, &mut ev);
+        let outs = run(&mut c, 2000, 1000, &mut ev);
         for o in &outs {
             assert!((o.shaped - o.reference).abs() < 1e-12, "{o:?}");
         }

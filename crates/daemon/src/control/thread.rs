@@ -64,11 +64,14 @@ pub struct LoopShared {
     pub log_dropped: Arc<AtomicU64>,
 }
 
-/// What commands may ask of the bus, beyond moving.
+/// What the commands of a tick ask of the bus, beyond moving.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct BusRequests {
     /// Switch torque on (`Some(true)`) or off.
     pub torque: Option<bool>,
+    /// When the oldest command applied this tick was received (its datagram's arrival): the
+    /// loop measures OSC-in to sync-write latency from it.
+    pub oldest_received: Option<std::time::Instant>,
 }
 
 /// Applies the commands queued since the last tick: `(core, requests, now_ns core time, emit)`.
@@ -86,6 +89,8 @@ pub struct RunReport {
     pub overruns: u64,
     /// Wake-up lateness over the run.
     pub jitter: JitterSummary,
+    /// OSC datagram received -> the sync write carrying its effect written to the port.
+    pub command_latency: JitterSummary,
     /// Failed bus transactions.
     pub bus_errors: u64,
     /// Replies that did not come in time.
@@ -122,6 +127,7 @@ pub struct ControlLoop<'a, L: ServoLink> {
     torque: bool,
     bus_errors: u64,
     timeouts: u64,
+    latency: JitterHistogram,
 }
 
 impl<'a, L: ServoLink> ControlLoop<'a, L> {
@@ -161,6 +167,7 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             torque: false,
             bus_errors: 0,
             timeouts: 0,
+            latency: JitterHistogram::new(),
             params,
         }
     }
@@ -271,6 +278,7 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             ticks,
             overruns,
             jitter: total.summary(),
+            command_latency: self.latency.summary(),
             bus_errors: self.bus_errors,
             timeouts: self.timeouts,
         }
@@ -401,6 +409,9 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
         if self.torque {
             if let Err(e) = self.link.write_goals(&self.goals) {
                 return self.lost(now, e);
+            }
+            if let Some(received) = req.oldest_received {
+                self.latency.record(received.elapsed().as_nanos() as u64);
             }
         }
 

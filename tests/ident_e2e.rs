@@ -1,0 +1,70 @@
+//! Identification end to end: the daemon records five unshaped 1.45 rad shoulder moves on the
+//! simulated arm, and `thirdarm ident fit` recovers the simulated mount's forced model from that
+//! log alone, as it would from a rehearsal on the real arm.
+
+mod common;
+
+use std::process::Command;
+use std::time::Duration;
+
+use common::*;
+use rosc::OscType;
+
+/// The five moves' targets (rad): out to 1.45 and back, from the rest pose at 0.
+const TARGETS: [f32; 5] = [1.45, 0.0, 1.45, 0.0, 1.45];
+/// Time each move is left to ring (s): the ramp takes 0.42 s at 3.45 rad/s, and the mount's
+/// envelope exp(-zeta wn t) falls to 10 % in another 2.5 s.
+const RING: Duration = Duration::from_millis(3000);
+
+#[test]
+fn five_unshaped_moves_recorded_on_the_sim_recover_the_mounts_forced_model() {
+    let d = start(|_| {});
+    let (wn, zeta) = (
+        d.daemon.config().sim.mount_wn,
+        d.daemon.config().sim.mount_zeta,
+    );
+
+    // Unshaped moves: the switch hands over gradually, so give it time before the first move.
+    d.send("/arm/shaper/enable", vec![OscType::Int(0)]);
+    std::thread::sleep(Duration::from_millis(1500));
+    for target in TARGETS {
+        d.send("/arm/shoulder/angle", vec![OscType::Float(target)]);
+        std::thread::sleep(RING);
+    }
+    let finished = d.daemon.shutdown();
+    assert_eq!(finished.logs.len(), 1, "one log file: {:?}", finished.logs);
+
+    if let Ok(k) = std::env::var("IDENT_E2E_KEEP") {
+        std::fs::copy(&finished.logs[0], k).unwrap();
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_thirdarm"))
+        .args(["ident", "fit"])
+        .arg(&finished.logs[0])
+        .args(["--joint", "shoulder", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "ident fit failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("stdout is one JSON object");
+    let (got_wn, got_zeta) = (v["wn"].as_f64().unwrap(), v["zeta"].as_f64().unwrap());
+    eprintln!(
+        "mount wn {wn}, zeta {zeta}; fitted wn {got_wn:.4} ({:+.2} %), zeta {got_zeta:.4} ({:+.1} %), {} segments",
+        100.0 * (got_wn / wn - 1.0),
+        100.0 * (got_zeta / zeta - 1.0),
+        v["segments"].as_array().map_or(0, Vec::len)
+    );
+    assert_eq!(v["joint"], "shoulder");
+    assert_eq!(v["experiment"], "forced", "{v}");
+    assert!(
+        (got_wn / wn - 1.0).abs() <= 0.01,
+        "wn {got_wn} vs {wn}: {v}"
+    );
+    assert!(
+        (got_zeta / zeta - 1.0).abs() <= 0.10,
+        "zeta {got_zeta} vs {zeta}: {v}"
+    );
+}
