@@ -132,13 +132,14 @@ fn broken(case: &Case, file: &Path) -> (String, String) {
 #[test]
 fn the_example_config_is_valid() {
     // The cases break a file that is otherwise fine.
-    let out = thirdarm(&["check-config", "config/thirdarm.toml"]);
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/config/thirdarm.toml");
+    let out = thirdarm(&["check-config", file]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(String::from_utf8_lossy(&out.stdout).contains("config/thirdarm.toml: ok"));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{file}: ok")));
 }
 
 #[test]

@@ -330,3 +330,43 @@ fn a_servo_hardware_error_is_logged_reported_and_the_others_hold() {
         "{replies:?}"
     );
 }
+
+#[test]
+fn an_unwritable_log_directory_stops_logging_not_control() {
+    let blocker = tempfile::NamedTempFile::new().unwrap();
+    // A directory under a regular file cannot be created.
+    let d = start(|cfg| cfg.log.dir = blocker.path().join("logs"));
+    d.send("/arm/shoulder/angle", vec![OscType::Float(0.3)]);
+    assert!(
+        wait_for(Duration::from_secs(3), || (d.servo_position(1) - 0.3).abs()
+            < 0.01),
+        "control goes on without a log"
+    );
+    let replies = d.drain_replies();
+    let f = d.daemon.shutdown();
+    assert!(f.logs.is_empty());
+    let errors: Vec<String> = replies
+        .iter()
+        .filter(|m| m.addr == "/arm/error")
+        .map(|m| format!("{:?}", m.args))
+        .collect();
+    assert!(
+        errors.iter().any(|e| e.contains("logging stopped")),
+        "the music software is told: {errors:?}"
+    );
+}
+
+#[test]
+fn the_simulated_link_angle_is_sent_as_telemetry() {
+    let d = start(|_| {});
+    d.send("/arm/shoulder/angle", vec![OscType::Float(0.5)]);
+    std::thread::sleep(Duration::from_millis(1500));
+    let replies = d.drain_replies();
+    let links: Vec<f32> = replies
+        .iter()
+        .filter(|m| m.addr == "/arm/shoulder/link")
+        .filter_map(|m| m.args.first().and_then(|a| a.clone().float()))
+        .collect();
+    assert!(links.len() > 20, "{} link messages", links.len());
+    assert!(links.iter().any(|&a| a > 0.2), "the link moved: {links:?}");
+}

@@ -151,6 +151,10 @@ impl Daemon {
         )
         .with_context(|| format!("cannot listen for OSC on {}", cfg.osc.listen))?;
         let _ = replier.set(server.replier());
+        if let Some(why) = logger.failure() {
+            // Logging failed before anyone could be told.
+            server.replier().error(&why);
+        }
 
         let core = ControlCore::new(&cfg).context("cannot design the configured shapers")?;
         let params = LoopParams {
@@ -162,6 +166,9 @@ impl Daemon {
             rt_priority: if opts.no_realtime { 0 } else { RT_PRIORITY },
             return_delay_us: cfg.bus.return_delay_us,
         };
+        let sim_link = sim
+            .as_ref()
+            .map(|s| (cfg.sim.mount_joint.get(), s.link.clone()));
         let control = {
             let shared = shared.clone();
             let records = records_tx;
@@ -183,8 +190,15 @@ impl Daemon {
                     );
                     let telemetry_fn =
                         Box::new(move |joint: usize, _shaped: f64, position: Option<f64>| {
+                            let j = JointIndex::new(joint);
                             if let Some(p) = position {
-                                telemetry.set_position(JointIndex::new(joint), p);
+                                telemetry.set_position(j, p);
+                            }
+                            // The simulated mount's link angle, as an IMU would report it.
+                            if let Some((mount, link)) = &sim_link {
+                                if *mount == joint {
+                                    telemetry.set_link(j, link.get());
+                                }
                             }
                         });
                     ControlLoop::new(params, core, bus, records, shared, commands, telemetry_fn)

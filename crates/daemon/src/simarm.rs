@@ -34,6 +34,8 @@ pub const LINK_INERTIA: f64 = 5e-4;
 pub const SERVER_THREAD: &str = "dxl-pty-sim";
 /// Rate of the simulated IMU, Hz.
 pub const IMU_HZ: f64 = 500.0;
+/// One IMU period in simulated ns.
+const IMU_PERIOD_NS: u64 = (1e9 / IMU_HZ) as u64;
 
 /// The latest simulated link angle, readable from any thread (f64 bits).
 #[derive(Debug, Default)]
@@ -49,13 +51,43 @@ impl LinkAngle {
     }
 }
 
+/// The Unix time of simulated instants, for stamping the link samples.
+///
+/// The pty simulator advances its servos in bursts, each by the wall time since the last one
+/// (a 1 ms poll on an idle bus, longer when its thread is preempted), so the load's steps run at
+/// or after the instants they simulate, never before. Stamping a sample with the wall clock of
+/// its step puts every sample of a burst at the burst's end: on a `run --sim` log that added
+/// 0.4 mrad rms of timing noise to the ringing (the same ringing on the virtual clock fits to
+/// 1e-12 rad) and made `ident`'s consistency check flag five identical moves as disagreeing.
+/// Instead, `wall - simulated` is the simulation's origin plus a lag that is never negative, so
+/// its smallest value so far estimates the origin, and a sample is stamped origin + simulated
+/// time: evenly spaced, on the same clock as the control ticks' stamps.
+#[derive(Debug, Clone, Copy, Default)]
+struct SimClock {
+    elapsed_ns: u64,
+    origin_ns: Option<u64>,
+}
+
+impl SimClock {
+    /// Advance by `dt_ns` of simulated time, stepped at Unix time `wall_ns`; the Unix time of
+    /// the instant reached.
+    fn advance(&mut self, dt_ns: u64, wall_ns: u64) -> u64 {
+        self.elapsed_ns += dt_ns;
+        let origin = wall_ns.saturating_sub(self.elapsed_ns);
+        let origin = self.origin_ns.map_or(origin, |o| o.min(origin));
+        self.origin_ns = Some(origin);
+        origin + self.elapsed_ns
+    }
+}
+
 /// The elastic mount on a servo horn.
 pub struct ElasticMount {
     model: SecondOrder,
     plant: Option<(f64, DiscretePlant)>,
     angle: Arc<LinkAngle>,
     imu: Option<(LogSender, usize)>,
-    since_sample: f64,
+    clock: SimClock,
+    next_sample_ns: u64,
 }
 
 impl ElasticMount {
@@ -76,7 +108,8 @@ impl ElasticMount {
                 plant: None,
                 angle: angle.clone(),
                 imu,
-                since_sample: 0.0,
+                clock: SimClock::default(),
+                next_sample_ns: 0,
             },
             angle,
         ))
@@ -85,7 +118,7 @@ impl ElasticMount {
 
 impl HornLoad for ElasticMount {
     fn step(&mut self, dt: f64, horn: f64, _horn_velocity: f64) -> f64 {
-        if dt.is_nan() || dt <= 0.0 {
+        if !dt.is_finite() || dt <= 0.0 {
             return 0.0;
         }
         let model = self.model;
@@ -108,12 +141,14 @@ impl HornLoad for ElasticMount {
         };
         let link = plant.step(horn);
         self.angle.set(link);
-        self.since_sample += dt;
-        if self.since_sample >= 1.0 / IMU_HZ {
-            self.since_sample -= 1.0 / IMU_HZ;
+        let t_ns = self
+            .clock
+            .advance((dt * 1e9).round() as u64, crate::rt::unix_ns());
+        if self.clock.elapsed_ns >= self.next_sample_ns {
+            self.next_sample_ns += IMU_PERIOD_NS;
             if let Some((log, joint)) = &self.imu {
                 log.send(Record::Link {
-                    t_ns: crate::rt::unix_ns(),
+                    t_ns,
                     joint: *joint,
                     angle: link,
                 });
@@ -234,6 +269,33 @@ mod tests {
             .map(|h| (h - target).abs())
             .fold(0.0, f64::max);
         assert!(sway < 2e-3, "the horn gives way by {sway} rad");
+    }
+
+    proptest::proptest! {
+        /// Steps simulated in bursts (1 to 40 steps of 0.25 ms, each burst run 0 to 20 ms after
+        /// the last instant it covers) are never stamped early, and from the second burst on
+        /// are stamped late by no more than the shortest lag of the bursts before.
+        #[test]
+        fn samples_are_stamped_at_their_simulated_instant_not_when_the_burst_ran(
+            bursts in proptest::collection::vec((1u64..=40, 0u64..20_000_000), 1..200)
+        ) {
+            let origin = 1_700_000_000_000_000_000u64;
+            let step = 250_000;
+            let mut clock = SimClock::default();
+            let (mut sim, mut shortest) = (0, u64::MAX);
+            for (k, &(n, lag)) in bursts.iter().enumerate() {
+                let wall = origin + sim + n * step + lag;
+                for _ in 0..n {
+                    sim += step;
+                    let late = clock.advance(step, wall) as i128 - (origin + sim) as i128;
+                    proptest::prop_assert!(late >= 0, "early by {} ns", -late);
+                    if k > 0 {
+                        proptest::prop_assert!(late <= shortest as i128, "late by {late} ns");
+                    }
+                }
+                shortest = shortest.min(lag);
+            }
+        }
     }
 
     #[test]

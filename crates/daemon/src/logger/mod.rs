@@ -163,6 +163,7 @@ pub struct Logger {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<LogOutcome>>,
     current: Arc<Mutex<Option<PathBuf>>>,
+    failure: Arc<Mutex<Option<String>>>,
     counters: Arc<LogCounters>,
     sender: LogSender,
 }
@@ -178,6 +179,7 @@ impl Logger {
         let (tx, rx) = mpsc::sync_channel(CHANNEL_CAPACITY);
         let stop = Arc::new(AtomicBool::new(false));
         let current = Arc::new(Mutex::new(None));
+        let failure = Arc::new(Mutex::new(None));
         let sender = LogSender {
             tx,
             dropped: counters.dropped.clone(),
@@ -190,6 +192,7 @@ impl Logger {
             notify,
             osc_rejected: 0,
             current: current.clone(),
+            failure: failure.clone(),
             stop: stop.clone(),
             file: None,
             files: Vec::new(),
@@ -207,6 +210,7 @@ impl Logger {
             stop,
             thread: Some(thread),
             current,
+            failure,
             counters,
             sender,
         })
@@ -220,6 +224,11 @@ impl Logger {
     /// The file being written now, if any.
     pub fn current_file(&self) -> Option<PathBuf> {
         self.current.lock().ok().and_then(|g| g.clone())
+    }
+
+    /// Why logging is stopped, while it is.
+    pub fn failure(&self) -> Option<String> {
+        self.failure.lock().ok().and_then(|g| g.clone())
     }
 
     /// The counters.
@@ -255,6 +264,7 @@ struct Worker {
     /// Rejected OSC messages seen on `/osc/in`.
     osc_rejected: u64,
     current: Arc<Mutex<Option<PathBuf>>>,
+    failure: Arc<Mutex<Option<String>>>,
     stop: Arc<AtomicBool>,
     file: Option<McapFile>,
     files: Vec<PathBuf>,
@@ -333,6 +343,9 @@ impl Worker {
             crate::rt::unix_ns(),
         ) {
             Ok(f) => {
+                if let Ok(mut g) = self.failure.lock() {
+                    *g = None;
+                }
                 if self.failed_at.take().is_some() {
                     (self.notify)(Notice::Error(&format!(
                         "logging resumed in {}",
@@ -379,11 +392,15 @@ impl Worker {
         if let Ok(mut g) = self.current.lock() {
             *g = None;
         }
+        let msg = format!(
+            "logging stopped: {e:#}; control goes on, retrying every {} s",
+            RETRY_AFTER.as_secs()
+        );
         if first {
-            (self.notify)(Notice::Error(&format!(
-                "logging stopped: {e:#}; control goes on, retrying every {} s",
-                RETRY_AFTER.as_secs()
-            )));
+            (self.notify)(Notice::Error(&msg));
+        }
+        if let Ok(mut g) = self.failure.lock() {
+            *g = Some(msg);
         }
     }
 
