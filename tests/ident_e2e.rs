@@ -59,6 +59,12 @@ fn five_unshaped_moves_recorded_on_the_sim_recover_the_mounts_forced_model() {
     );
     assert_eq!(v["joint"], "shoulder");
     assert_eq!(v["experiment"], "forced", "{v}");
+    let segments = v["segments"].as_array().unwrap();
+    assert_eq!(segments.len(), TARGETS.len(), "one segment per move: {v}");
+    assert!(
+        segments.iter().all(|s| s["experiment"] == "forced"),
+        "every move's ringing is a forced segment: {v}"
+    );
     assert!(
         (got_wn / wn - 1.0).abs() <= 0.01,
         "wn {got_wn} vs {wn}: {v}"

@@ -66,6 +66,8 @@ pub struct Finished {
     pub logs: Vec<PathBuf>,
     /// CPU time of the logger thread, s.
     pub logger_cpu_s: f64,
+    /// Log records dropped because a queue to the logger was full.
+    pub log_dropped: u64,
     /// How long it ran.
     pub ran_for: Duration,
     /// OSC messages received, accepted, rejected.
@@ -282,6 +284,7 @@ impl Daemon {
             report,
             logs: log.files,
             logger_cpu_s: log.cpu_s,
+            log_dropped: self.shared.log_dropped.load(Ordering::Relaxed),
             ran_for: self.started.elapsed(),
             osc,
         }

@@ -4,7 +4,8 @@
 //!
 //! The mount is the paper's forced model, `th'' + 2 zeta wn th' + wn^2 th = wn^2 u` with `u` the
 //! horn angle, stepped exactly by `shaper`'s [`DiscretePlant`]; its spring pulls back on the horn
-//! with `J wn^2 (th - u)` so that present current shows the load.
+//! with `J wn^2 (th - u)` so that present current shows the load. Link samples are stamped with
+//! the Unix time of the simulated instant they belong to, as a real IMU stamps its samples.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -27,8 +28,9 @@ use crate::logger::{LogSender, Record};
 /// Measured on the virtual clock (`the_mode_seen_from_the_command_is_the_configured_mount`,
 /// mount 9.62 rad/s, 0.094): J = 0.02 gives 9.348, 0.1053 (-2.8 %, +12 %); the bias is linear in
 /// J, -0.14 % on wn and +0.64 % on zeta per 0.001 kg·m². At 5e-4 it is -0.07 % and +0.3 %,
-/// below what a 3 s record resolves, while the horn still moves by about one tick and the load
-/// still shows in current.
+/// well inside what identification asks of the simulator. The price: the pull at 0.35 rad of
+/// ringing is 0.016 N·m, about 3 units (3.36 mA) of present current, and the horn sways by under
+/// a tick.
 pub const LINK_INERTIA: f64 = 5e-4;
 /// Name of the simulator's serving thread (given by the `dynamixel` crate).
 pub const SERVER_THREAD: &str = "dxl-pty-sim";

@@ -151,7 +151,7 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
     let j = &r.jitter;
     eprintln!(
         "loop: {} ticks in {:.1} s, {} overruns; wake-up jitter p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; \
-         bus errors {}, timeouts {}; OSC received {}, rejected {}; logger CPU {:.1} % of a core",
+         bus errors {}, timeouts {}; OSC received {}, rejected {}; logger CPU {:.1} % of a core, {} records dropped",
         r.ticks,
         f.ran_for.as_secs_f64(),
         r.overruns,
@@ -163,7 +163,8 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
         r.timeouts,
         f.osc.received,
         f.osc.rejected,
-        100.0 * f.logger_cpu_s / f.ran_for.as_secs_f64().max(1e-9)
+        100.0 * f.logger_cpu_s / f.ran_for.as_secs_f64().max(1e-9),
+        f.log_dropped
     );
     let l = &r.command_latency;
     if l.count > 0 {
@@ -189,6 +190,7 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
             "osc_received": f.osc.received,
             "osc_rejected": f.osc.rejected,
             "logger_cpu_s": f.logger_cpu_s,
+            "log_dropped": f.log_dropped,
             "latency_count": l.count,
             "latency_p50_us": l.p50_us,
             "latency_p99_us": l.p99_us,

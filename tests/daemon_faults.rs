@@ -1,0 +1,725 @@
+//! Faults, end to end: the `thirdarm run --sim` process killed with SIGKILL (its log readable up to
+//! `log.flush_ms` before the kill) and stopped with SIGTERM (rest pose, torque off, exit 0, a
+//! finished log); and a flood of malformed OSC over real UDP against a running daemon, which must
+//! reject every datagram with a reason, count each rejection in `/stats`, rate-limit its error
+//! replies and still obey a valid command afterwards.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use common::*;
+use proptest::prelude::Rng;
+use proptest::test_runner::{RngAlgorithm, TestRng};
+use rosc::{OscMessage, OscPacket, OscTime, OscType};
+
+/// The tests here run one at a time: each runs a 1 kHz loop on a simulated bus, and the machine
+/// they run on may have two cores.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// `log.flush_ms` of the built-in sim config: the most a SIGKILL may lose.
+const FLUSH_MS: u64 = 500;
+
+// ---------------------------------------------------------------------------------------------
+// The daemon as a process.
+
+/// A `thirdarm run --sim` process with its OSC port, log directory and stderr; killed on drop so
+/// that a failing test leaves nothing running.
+struct Process {
+    child: Child,
+    osc: SocketAddr,
+    logs: PathBuf,
+    stderr: mpsc::Receiver<String>,
+    sender: UdpSocket,
+    _replies: UdpSocket,
+    _dir: tempfile::TempDir,
+}
+
+impl Process {
+    /// Start the daemon on the simulated arm with its built-in config, and wait until it says
+    /// where it listens.
+    fn start() -> Process {
+        let dir = tempfile::tempdir().unwrap();
+        let logs = dir.path().join("logs");
+        let replies = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_thirdarm"))
+            .arg("run")
+            .arg("--sim")
+            .arg("--sim-link")
+            .arg(dir.path().join("bus"))
+            .args(["--listen", "127.0.0.1:0", "--reply"])
+            .arg(replies.local_addr().unwrap().to_string())
+            .arg("--log-dir")
+            .arg(&logs)
+            .arg("--no-realtime")
+            .env("NO_COLOR", "1")
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("thirdarm starts");
+        let (tx, rx) = mpsc::channel();
+        let stderr = child.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut seen = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let osc = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(line) => {
+                    if let Some(rest) = line.split("thirdarm running: OSC on ").nth(1) {
+                        let addr = rest.split(',').next().unwrap();
+                        break addr.parse().unwrap_or_else(|e| panic!("{addr}: {e}"));
+                    }
+                    seen.push(line);
+                }
+                Err(_) => {
+                    let _ = child.kill();
+                    panic!("no 'thirdarm running' line within 20 s; stderr: {seen:#?}");
+                }
+            }
+        };
+        Process {
+            child,
+            osc,
+            logs,
+            stderr: rx,
+            sender: UdpSocket::bind("127.0.0.1:0").unwrap(),
+            _replies: replies,
+            _dir: dir,
+        }
+    }
+
+    fn send(&self, addr: &str, args: Vec<OscType>) {
+        let p = OscPacket::Message(OscMessage {
+            addr: addr.into(),
+            args,
+        });
+        let bytes = rosc::encoder::encode(&p).unwrap();
+        self.sender.send_to(&bytes, self.osc).unwrap();
+    }
+
+    /// Wait at most `timeout` for the process to exit.
+    fn wait(&mut self, timeout: Duration) -> ExitStatus {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return s;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "thirdarm still running {timeout:?} after the signal; stderr: {:#?}",
+                self.stderr_lines()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The stderr lines printed since the "running" line (once the process has exited: all).
+    fn stderr_lines(&self) -> Vec<String> {
+        self.stderr.try_iter().collect()
+    }
+
+    /// The one MCAP file of the run.
+    fn log_file(&self) -> PathBuf {
+        let files: Vec<PathBuf> = std::fs::read_dir(&self.logs)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        assert_eq!(files.len(), 1, "one log file: {files:?}");
+        files[0].clone()
+    }
+
+    fn signal(&self, sig: nix::sys::signal::Signal) {
+        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+        nix::sys::signal::kill(pid, sig).unwrap();
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A few moves on three joints, spread over `over`.
+fn make_moves(p: &Process, over: Duration) {
+    let step = over / 4;
+    p.send("/arm/shoulder/angle", vec![OscType::Float(1.0)]);
+    p.send("/arm/elbow/angle", vec![OscType::Float(0.5)]);
+    std::thread::sleep(step);
+    p.send("/arm/wrist/angle", vec![OscType::Float(-0.5)]);
+    p.send("/arm/condition", vec![OscType::String("faults".into())]);
+    std::thread::sleep(step);
+    p.send("/arm/shoulder/angle", vec![OscType::Float(-0.5)]);
+    std::thread::sleep(step * 2);
+}
+
+fn events<'a>(log: &'a std::collections::BTreeMap<String, Vec<Logged>>) -> &'a [Logged] {
+    log.get("/events").map(Vec::as_slice).unwrap_or_default()
+}
+
+fn read_unfinished(path: &Path, bytes: &[u8]) -> ident::read::Recording {
+    ident::read::read_log(
+        &path.display().to_string(),
+        bytes,
+        ident::read::JointFilter::All,
+        &mut |_, _| {},
+    )
+    .expect("ident reads the file")
+}
+
+#[test]
+fn sigkill_mid_run_loses_at_most_flush_ms_of_the_log() {
+    let _one = one_at_a_time();
+    let mut p = Process::start();
+    make_moves(&p, Duration::from_secs(2));
+    let killed_at = unix_ns();
+    p.signal(nix::sys::signal::Signal::SIGKILL);
+    let status = p.wait(Duration::from_secs(10));
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(status.signal(), Some(9), "{status:?}");
+
+    let path = p.log_file();
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(
+        !bytes.ends_with(mcap::MAGIC),
+        "a killed run cannot have written its footer"
+    );
+    let rec = read_unfinished(&path, &bytes);
+    let cut = rec.truncation.as_ref().expect("reported as unfinished");
+    eprintln!(
+        "killed log: {} bytes, {} read, {} lost ({})",
+        bytes.len(),
+        cut.bytes_read,
+        cut.bytes_lost,
+        cut.reason
+    );
+
+    let log = read_mcap(&path);
+    let commands = &log["/joint/shoulder/command"];
+    let newest = commands.iter().map(|m| m.log_time).max().unwrap();
+    let lost_ms = killed_at.saturating_sub(newest) as f64 * 1e-6;
+    eprintln!(
+        "newest shoulder command {lost_ms:.0} ms before the kill ({} commands kept)",
+        commands.len()
+    );
+    assert!(newest <= killed_at, "a command logged after the kill?");
+    assert!(
+        lost_ms <= (FLUSH_MS + 300) as f64,
+        "lost {lost_ms:.0} ms of commands, more than log.flush_ms = {FLUSH_MS} + 300 ms"
+    );
+    // The run before the cut is all there: ticks at ~1 kHz, the moves and the condition.
+    assert!(commands.len() >= 1000, "{} commands", commands.len());
+    let shoulder = &rec.joints["shoulder"].shaped;
+    let ident_newest = rec.t0_ns as f64 + shoulder.t.last().unwrap() * 1e9;
+    assert!(
+        (ident_newest - newest as f64).abs() < 1e6,
+        "ident and mcap agree on the last command"
+    );
+    let moves: Vec<_> = events(&log)
+        .iter()
+        .filter(|m| m.value["kind"] == "move" && m.value["joint"] == "shoulder")
+        .map(|m| m.value["to"].as_f64().unwrap())
+        .collect();
+    assert!(moves.contains(&1.0), "shoulder moves logged: {moves:?}");
+    assert!(events(&log)
+        .iter()
+        .any(|m| m.value["kind"] == "condition" && m.value["label"] == "faults"));
+}
+
+#[test]
+fn sigterm_moves_to_rest_turns_torque_off_exits_0_and_finishes_the_log() {
+    let _one = one_at_a_time();
+    let mut p = Process::start();
+    p.send("/arm/shoulder/angle", vec![OscType::Float(1.0)]);
+    // The shaped 1 rad move takes 0.29 s of ramp + 0.66 s of shaper.
+    std::thread::sleep(Duration::from_millis(1500));
+    let term_at = unix_ns();
+    p.signal(nix::sys::signal::Signal::SIGTERM);
+    let status = p.wait(Duration::from_secs(20));
+    let stderr = p.stderr_lines();
+    assert_eq!(status.code(), Some(0), "{status:?}; stderr: {stderr:#?}");
+    assert!(
+        stderr.iter().any(|l| l.contains("moving to the rest pose")),
+        "{stderr:#?}"
+    );
+
+    let path = p.log_file();
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(bytes.ends_with(mcap::MAGIC), "footer magic at the end");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary readable")
+        .expect("the file has a summary");
+    let stats = summary.stats.expect("summary statistics");
+    assert!(stats.message_count > 1000, "{stats:?}");
+    assert!(read_unfinished(&path, &bytes).truncation.is_none());
+
+    let log = read_mcap(&path);
+    let shaped = series(&log, "/joint/shoulder/command", "shaped");
+    let term_s = term_at as f64 * 1e-9;
+    let before = shaped.iter().rev().find(|(t, _)| *t < term_s).unwrap().1;
+    assert!((before - 1.0).abs() < 1e-3, "at 1.0 rad before: {before}");
+    let (last_t, last) = *shaped.last().unwrap();
+    assert!(last.abs() < 1e-6, "moved to rest (0): ended at {last}");
+    let at_rest = shaped
+        .iter()
+        .find(|(t, y)| *t > term_s && y.abs() < 1e-6)
+        .unwrap()
+        .0;
+    let torque_off = events(&log)
+        .iter()
+        .find(|m| m.value["kind"] == "bus_state" && m.value["state"] == "torque off")
+        .unwrap_or_else(|| panic!("torque off in /events: {:?}", events(&log)));
+    let off_s = torque_off.log_time as f64 * 1e-9;
+    eprintln!(
+        "SIGTERM: at rest {:.0} ms after the signal, torque off {:.0} ms after, last command {:.0} ms after",
+        (at_rest - term_s) * 1e3,
+        (off_s - term_s) * 1e3,
+        (last_t - term_s) * 1e3
+    );
+    assert!(off_s >= at_rest, "torque off only once at rest");
+}
+
+// ---------------------------------------------------------------------------------------------
+// A flood of bad OSC.
+
+/// How many datagrams the flood sends.
+const FLOOD: usize = 30_000;
+
+fn encode(addr: &str, args: Vec<OscType>) -> Vec<u8> {
+    rosc::encoder::encode(&OscPacket::Message(OscMessage {
+        addr: addr.into(),
+        args,
+    }))
+    .unwrap()
+}
+
+/// A bundle framed by hand, so that its elements may be anything.
+fn bundle(tag: OscTime, elements: &[Vec<u8>]) -> Vec<u8> {
+    let mut b = b"#bundle\0".to_vec();
+    b.extend_from_slice(&tag.seconds.to_be_bytes());
+    b.extend_from_slice(&tag.fractional.to_be_bytes());
+    for e in elements {
+        b.extend_from_slice(&(e.len() as u32).to_be_bytes());
+        b.extend_from_slice(e);
+    }
+    b
+}
+
+const IMMEDIATELY: OscTime = OscTime {
+    seconds: 0,
+    fractional: 1,
+};
+
+/// A message with a hand-written type tag string and argument bytes.
+fn raw_message(addr: &str, tags: &str, payload: &[u8]) -> Vec<u8> {
+    fn padded(out: &mut Vec<u8>, s: &[u8]) {
+        out.extend_from_slice(s);
+        out.push(0);
+        while out.len() % 4 != 0 {
+            out.push(0);
+        }
+    }
+    let mut m = Vec::new();
+    padded(&mut m, addr.as_bytes());
+    padded(&mut m, tags.as_bytes());
+    m.extend_from_slice(payload);
+    m
+}
+
+/// Valid messages, for the mutations (each would move or change the arm if accepted).
+fn valid_messages() -> Vec<Vec<u8>> {
+    vec![
+        encode("/arm/shoulder/angle", vec![OscType::Float(0.5)]),
+        encode(
+            "/arm/shoulder/angle",
+            vec![OscType::Float(0.5), OscType::Float(1.0)],
+        ),
+        encode("/arm/note", vec![OscType::Int(38), OscType::Int(100)]),
+        encode(
+            "/arm/shoulder/shaper",
+            vec![
+                OscType::String("zvd".into()),
+                OscType::Float(8.5),
+                OscType::Float(0.1),
+            ],
+        ),
+        encode("/arm/elbow/angle", vec![OscType::Double(0.25)]),
+    ]
+}
+
+/// Messages that are well formed but refused by what they say.
+fn refused_messages() -> Vec<Vec<u8>> {
+    let f = OscType::Float;
+    let i = OscType::Int;
+    let s = |x: &str| OscType::String(x.into());
+    vec![
+        encode("/arm/shoulder/angle", vec![f(f32::NAN)]),
+        encode("/arm/shoulder/angle", vec![f(f32::INFINITY)]),
+        encode("/arm/shoulder/angle", vec![f(f32::NEG_INFINITY)]),
+        encode("/arm/shoulder/angle", vec![OscType::Double(f64::NAN)]),
+        encode("/arm/shoulder/angle", vec![f(0.5), f(f32::NAN)]),
+        encode("/arm/shoulder/angle", vec![f(0.5), f(f32::INFINITY)]),
+        encode("/arm/shoulder/angle", vec![f(0.5), f(0.0)]),
+        encode("/arm/shoulder/angle", vec![f(0.5), f(-1.0)]),
+        encode("/arm/shoulder/angle", vec![f(0.5), f(100.0)]),
+        encode("/arm/shoulder/angle", vec![f(10.0)]),
+        encode("/arm/shoulder/angle", vec![f(-10.0)]),
+        encode("/arm/shoulder/angle", vec![]),
+        encode("/arm/shoulder/angle", vec![s("0.5")]),
+        encode("/arm/shoulder/angle", vec![f(0.5), f(1.0), f(1.0)]),
+        encode("/imu/shoulder/angle", vec![f(f32::NAN)]),
+        encode("/arm/note", vec![i(200), i(100)]),
+        encode("/arm/note", vec![i(38), i(300)]),
+        encode("/arm/note", vec![i(1), i(100)]),
+        encode("/arm/note", vec![i(38)]),
+        encode("/arm/note", vec![f(38.5), i(100)]),
+        encode("/arm/torque", vec![i(2)]),
+        encode("/arm/shaper/enable", vec![i(7)]),
+        encode("/arm/shoulder/shaper", vec![s("bogus")]),
+        encode("/arm/shoulder/shaper", vec![s("zvd"), f(8.5)]),
+        encode("/arm/shoulder/shaper", vec![s("zvd"), f(f32::NAN), f(0.1)]),
+        encode(
+            "/arm/shoulder/shaper",
+            vec![s("zvd"), f(8.5), f(f32::INFINITY)],
+        ),
+        encode("/arm/elbow/shaper/enable", vec![i(1)]),
+        encode("/arm/stop", vec![i(1)]),
+        encode("/arm/home", vec![f(1.0)]),
+        encode("/arm/condition", vec![s(&"x".repeat(300))]),
+        encode("/arm/*/angle", vec![f(0.5)]),
+        encode("/arm/shoulder/angle/extra", vec![f(0.5)]),
+        encode("/arm/Shoulder/angle", vec![f(0.5)]),
+        encode("/arm", vec![]),
+        encode("/", vec![]),
+    ]
+}
+
+/// A random lowercase word of 1 to 12 letters.
+fn word(rng: &mut TestRng) -> String {
+    let n = 1 + rng.next_u32() as usize % 12;
+    (0..n)
+        .map(|_| (b'a' + (rng.next_u32() % 26) as u8) as char)
+        .collect()
+}
+
+fn pick<'a, T>(rng: &mut TestRng, v: &'a [T]) -> &'a T {
+    &v[rng.next_u32() as usize % v.len()]
+}
+
+/// A timetag at least 120 s past `now_ns` (beyond osc.max_ahead_s = 60) and at most in 2104.
+fn far_future(rng: &mut TestRng, now_ns: u64) -> OscTime {
+    use thirdarm_daemon::osc::timetag::{from_unix_ns, to_unix_ns};
+    let earliest = now_ns + 120_000_000_000;
+    let last = to_unix_ns(OscTime {
+        seconds: 0x7fff_ffff,
+        fractional: 0,
+    })
+    .unwrap();
+    from_unix_ns(earliest + rng.next_u64() % (last - earliest))
+}
+
+/// The messages the bad datagrams are made from.
+struct Corpus {
+    valid: Vec<Vec<u8>>,
+    refused: Vec<Vec<u8>>,
+}
+
+/// One bad datagram and how many rejections it must cause (a datagram whose framing is wrong is
+/// one rejection; a well framed bundle is one per message).
+fn bad_datagram(c: &Corpus, rng: &mut TestRng, now_ns: u64) -> (Vec<u8>, u64) {
+    let (valid, refused) = (&c.valid, &c.refused);
+    match rng.next_u32() % 14 {
+        // Noise, bare or behind a plausible first byte.
+        0 => {
+            let mut b = vec![0u8; rng.next_u32() as usize % 257];
+            rng.fill_bytes(&mut b);
+            (b, 1)
+        }
+        1 => {
+            let mut b = vec![0u8; 1 + rng.next_u32() as usize % 64];
+            rng.fill_bytes(&mut b);
+            b[0] = b'/';
+            (b, 1)
+        }
+        2 => {
+            // Never exactly 8 bytes of tail: that is an empty bundle, which holds no message.
+            let mut tail = vec![0u8; [0, 3, 9, 12, 20, 40][rng.next_u32() as usize % 6]];
+            rng.fill_bytes(&mut tail);
+            let mut b = b"#bundle\0".to_vec();
+            b.extend_from_slice(&tail);
+            (b, 1)
+        }
+        // A valid message cut short.
+        3 => {
+            let m = pick(rng, valid);
+            let n = rng.next_u32() as usize % m.len();
+            (m[..n].to_vec(), 1)
+        }
+        // The float's type tag replaced: every other tag misreads or leaves bytes over.
+        4 => {
+            let tag = *pick(rng, b"ihdstbScrmTFNIZx[");
+            let payload = 0.5f32.to_be_bytes();
+            let tags = format!(",{}", tag as char);
+            (raw_message("/arm/shoulder/angle", &tags, &payload), 1)
+        }
+        // NaN, inf, out of range, wrong arity, unknown or pattern addresses.
+        5 | 6 => (pick(rng, refused).clone(), 1),
+        7 => {
+            let addr = match rng.next_u32() % 3 {
+                0 => format!("/arm/{}/angle", word(rng)),
+                1 => format!("/{}", word(rng)),
+                _ => format!("/arm/shoulder/{}", word(rng)),
+            };
+            (encode(&addr, vec![OscType::Float(0.5)]), 1)
+        }
+        // Huge arrays and argument lists (arrays are refused unparsed, at any depth).
+        8 => {
+            let n = 100 + rng.next_u32() as usize % 3000;
+            let m = match rng.next_u32() % 3 {
+                0 => raw_message(
+                    "/arm/shoulder/angle",
+                    &format!(",[{}]", "f".repeat(n)),
+                    &vec![0u8; 4 * n],
+                ),
+                1 => raw_message(
+                    "/arm/shoulder/angle",
+                    &format!(",{}{}", "[".repeat(n), "]".repeat(n)),
+                    &[],
+                ),
+                _ => encode("/arm/shoulder/angle", vec![OscType::Float(0.5); n]),
+            };
+            (m, 1)
+        }
+        // Bundles nested too deep: refused whole, the valid message inside too.
+        9 => {
+            let depth = *pick(rng, &[17, 50, 100, 100, 200]);
+            let mut b = pick(rng, valid).clone();
+            for _ in 0..depth {
+                b = bundle(IMMEDIATELY, &[b]);
+            }
+            (b, 1)
+        }
+        // Valid messages timetagged far in the future: each refused.
+        10 => {
+            let k = 1 + rng.next_u32() as usize % 4;
+            let elements: Vec<Vec<u8>> = (0..k).map(|_| pick(rng, valid).clone()).collect();
+            (bundle(far_future(rng, now_ns), &elements), k as u64)
+        }
+        // More messages than a datagram may hold: refused whole.
+        11 => {
+            let n = 257 + rng.next_u32() as usize % 100;
+            (bundle(IMMEDIATELY, &vec![valid[0].clone(); n]), 1)
+        }
+        // Broken framing inside a bundle.
+        12 => {
+            let mut b = bundle(IMMEDIATELY, &[valid[0].clone()]);
+            match rng.next_u32() % 3 {
+                0 => b[19] = 3,                    // element size not a multiple of 4
+                1 => b.truncate(b.len() - 4),      // element longer than what is left
+                _ => b.extend_from_slice(&[0, 0]), // stray bytes at the end
+            }
+            (b, 1)
+        }
+        // Well framed, nested as deep as allowed, every message refused.
+        _ => {
+            let k = 1 + rng.next_u32() as usize % 4;
+            let elements: Vec<Vec<u8>> = (0..k).map(|_| pick(rng, refused).clone()).collect();
+            let mut b = bundle(IMMEDIATELY, &elements);
+            for _ in 1..1 + rng.next_u32() as usize % 16 {
+                b = bundle(IMMEDIATELY, &[b]);
+            }
+            (b, k as u64)
+        }
+    }
+}
+
+/// Bytes waiting in the receive queue of the UDP socket bound to 127.0.0.1:`port`, and the
+/// datagrams the kernel dropped on it (`/proc/net/udp`).
+fn udp_queue(port: u16) -> Option<(u64, u64)> {
+    let table = std::fs::read_to_string("/proc/net/udp").ok()?;
+    let local = format!("0100007F:{port:04X}");
+    table.lines().skip(1).find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        if f.get(1) != Some(&local.as_str()) {
+            return None;
+        }
+        let rx = u64::from_str_radix(f.get(4)?.split(':').nth(1)?, 16).ok()?;
+        let drops = f.last()?.parse().ok()?;
+        Some((rx, drops))
+    })
+}
+
+/// Wait until the daemon's receive queue holds under `bytes` (bounded: at most 5 s).
+fn wait_queue_below(port: u16, bytes: u64) {
+    let start = Instant::now();
+    while udp_queue(port).is_some_and(|(rx, _)| rx >= bytes) && start.elapsed().as_secs() < 5 {
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+#[test]
+fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys() {
+    let _one = one_at_a_time();
+    let d = start(|_| {});
+    let port = d.osc.port();
+    let proc_net = udp_queue(port).is_some();
+    let mut rng = TestRng::deterministic_rng(RngAlgorithm::ChaCha);
+    let corpus = Corpus {
+        valid: valid_messages(),
+        refused: refused_messages(),
+    };
+    let started = Instant::now();
+    let mut expected = 0;
+    let mut in_flight = 0;
+    for n in 0..FLOOD {
+        let (bytes, rejections) = bad_datagram(&corpus, &mut rng, unix_ns());
+        d.send_raw(&bytes);
+        expected += rejections;
+        // Pace by the daemon's receive queue, so that the kernel drops nothing: this measures
+        // the daemon, not the socket buffer (about 1 KB of accounting per small datagram).
+        in_flight += bytes.len() + 1024;
+        if in_flight > 48 << 10 {
+            if proc_net {
+                wait_queue_below(port, 64 << 10);
+            } else if n % 32 == 0 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            in_flight = 0;
+        }
+    }
+    wait_queue_below(port, 1);
+    let flood_s = started.elapsed().as_secs_f64();
+    let dropped = udp_queue(port).map_or(0, |(_, drops)| drops);
+    eprintln!(
+        "flood: {FLOOD} datagrams, {expected} messages to refuse, in {flood_s:.2} s; kernel dropped {dropped}"
+    );
+    assert!(d.daemon.ticks() > 0 && !d.daemon.control_finished());
+    // Let the logger catch up and a /stats record follow, and the error summary go out.
+    std::thread::sleep(Duration::from_millis(2200));
+    let flood_replies = d.drain_replies();
+
+    // A valid command still moves the arm.
+    d.send("/arm/shoulder/angle", vec![OscType::Float(0.5)]);
+    assert!(
+        wait_for(Duration::from_secs(5), || (d.servo_position(1) - 0.5).abs()
+            < 0.01),
+        "the shoulder reached 0.5 rad after the flood (at {})",
+        d.servo_position(1)
+    );
+    std::thread::sleep(Duration::from_millis(1100));
+    let f = d.daemon.shutdown();
+
+    // Every bad message was refused, none accepted; only the kernel may have lost some (a
+    // dropped datagram held at most 4 messages).
+    assert_eq!(f.osc.accepted, 1, "{:?}", f.osc);
+    assert_eq!(f.osc.received, f.osc.rejected + 1, "{:?}", f.osc);
+    assert!(
+        f.osc.rejected <= expected,
+        "{} > {expected}",
+        f.osc.rejected
+    );
+    assert!(
+        f.osc.rejected + 4 * dropped >= expected,
+        "{} rejected of {expected}, {dropped} dropped by the kernel",
+        f.osc.rejected
+    );
+
+    // Each rejection is counted in /stats and logged on /osc/in with its reason.
+    let log = read_mcap(&f.logs[0]);
+    let stats = &log["/stats"].last().unwrap().value;
+    eprintln!("last /stats: {stats}");
+    assert_eq!(
+        stats["osc_rejected"].as_u64(),
+        Some(f.osc.rejected),
+        "/stats counts every rejection ({} datagrams, log_dropped {})",
+        FLOOD,
+        stats["log_dropped"]
+    );
+    let refused: Vec<&str> = log["/osc/in"]
+        .iter()
+        .filter(|m| m.value["accepted"] == false)
+        .map(|m| m.value["error"].as_str().unwrap_or_default())
+        .collect();
+    assert_eq!(refused.len() as u64, f.osc.rejected, "/osc/in rejections");
+    assert!(
+        refused.iter().all(|e| !e.is_empty()),
+        "every one has a reason"
+    );
+    for reason in [
+        "deeper than 16",
+        "beyond osc.max_ahead_s",
+        "array arguments",
+        "is not a finite number",
+        "unknown address",
+        "more than 256 messages",
+        "outside its limits",
+        "patterns are not supported",
+        "not an OSC packet",
+        "empty packet",
+    ] {
+        assert!(
+            refused.iter().any(|e| e.contains(reason)),
+            "no rejection says {reason:?}"
+        );
+    }
+
+    // Error replies are rate-limited: a burst, then about 10/s, and a count of the rest.
+    let errors: Vec<String> = flood_replies
+        .iter()
+        .filter(|m| m.addr == "/arm/error")
+        .map(|m| match m.args.first() {
+            Some(OscType::String(s)) => s.clone(),
+            other => panic!("/arm/error with {other:?}"),
+        })
+        .collect();
+    let suppressed: u64 = errors
+        .iter()
+        .filter_map(|e| e.strip_suffix(" errors suppressed (rate limit 10/s)"))
+        .map(|n| n.parse::<u64>().unwrap())
+        .sum();
+    let individual = errors
+        .iter()
+        .filter(|e| !e.contains("errors suppressed"))
+        .count() as u64;
+    let window_s = flood_s + 2.2;
+    eprintln!(
+        "error replies: {individual} sent, {suppressed} suppressed, for {} rejections in {window_s:.1} s",
+        f.osc.rejected
+    );
+    assert!(
+        individual as f64 <= 20.0 + 10.0 * window_s + 2.0,
+        "{individual} error replies in {window_s:.1} s"
+    );
+    assert!(individual * 20 < f.osc.rejected);
+    let faults = events(&log)
+        .iter()
+        .filter(|m| m.value["kind"] == "fault")
+        .count() as u64;
+    assert!(
+        individual + suppressed >= f.osc.rejected
+            && individual + suppressed <= f.osc.rejected + faults,
+        "sent {individual} + suppressed {suppressed} vs {} rejections, {faults} faults",
+        f.osc.rejected
+    );
+}
