@@ -18,6 +18,7 @@ use common::*;
 use proptest::prelude::Rng;
 use proptest::test_runner::{RngAlgorithm, TestRng};
 use rosc::{OscMessage, OscPacket, OscTime, OscType};
+use thirdarm_daemon::osc::MAX_PENDING;
 
 /// The tests here run one at a time: each runs a 1 kHz loop on a simulated bus, and the machine
 /// they run on may have two cores.
@@ -304,7 +305,7 @@ fn sigterm_moves_to_rest_turns_torque_off_exits_0_and_finishes_the_log() {
 // A flood of bad OSC.
 
 /// How many datagrams the flood sends.
-const FLOOD: usize = 30_000;
+const FLOOD: usize = 100_000;
 
 fn encode(addr: &str, args: Vec<OscType>) -> Vec<u8> {
     rosc::encoder::encode(&OscPacket::Message(OscMessage {
@@ -578,12 +579,53 @@ fn wait_queue_below(port: u16, bytes: u64) {
     }
 }
 
+/// Sends datagrams no faster than the daemon takes them from its receive queue, so that the
+/// kernel drops none and the test measures the daemon, not the socket buffer (without
+/// `/proc/net/udp`, by sleeping instead).
+struct Pacer {
+    port: u16,
+    proc_net: bool,
+    in_flight: usize,
+    sent: usize,
+}
+
+impl Pacer {
+    fn new(port: u16) -> Pacer {
+        Pacer {
+            port,
+            proc_net: udp_queue(port).is_some(),
+            in_flight: 0,
+            sent: 0,
+        }
+    }
+
+    fn send(&mut self, d: &SimDaemon, bytes: &[u8]) {
+        d.send_raw(bytes);
+        self.sent += 1;
+        // A small datagram costs about 1 KB of the socket's 208 KB budget.
+        self.in_flight += bytes.len() + 1024;
+        if self.in_flight > 48 << 10 {
+            if self.proc_net {
+                wait_queue_below(self.port, 64 << 10);
+            } else {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            self.in_flight = 0;
+        }
+    }
+
+    /// Wait until the daemon has read everything; the datagrams the kernel dropped.
+    fn drain(&self) -> u64 {
+        wait_queue_below(self.port, 1);
+        udp_queue(self.port).map_or(0, |(_, drops)| drops)
+    }
+}
+
 #[test]
 fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys() {
     let _one = one_at_a_time();
     let d = start(|_| {});
-    let port = d.osc.port();
-    let proc_net = udp_queue(port).is_some();
+    let mut pacer = Pacer::new(d.osc.port());
     let mut rng = TestRng::deterministic_rng(RngAlgorithm::ChaCha);
     let corpus = Corpus {
         valid: valid_messages(),
@@ -591,26 +633,13 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
     };
     let started = Instant::now();
     let mut expected = 0;
-    let mut in_flight = 0;
-    for n in 0..FLOOD {
+    for _ in 0..FLOOD {
         let (bytes, rejections) = bad_datagram(&corpus, &mut rng, unix_ns());
-        d.send_raw(&bytes);
+        pacer.send(&d, &bytes);
         expected += rejections;
-        // Pace by the daemon's receive queue, so that the kernel drops nothing: this measures
-        // the daemon, not the socket buffer (about 1 KB of accounting per small datagram).
-        in_flight += bytes.len() + 1024;
-        if in_flight > 48 << 10 {
-            if proc_net {
-                wait_queue_below(port, 64 << 10);
-            } else if n % 32 == 0 {
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            in_flight = 0;
-        }
     }
-    wait_queue_below(port, 1);
+    let dropped = pacer.drain();
     let flood_s = started.elapsed().as_secs_f64();
-    let dropped = udp_queue(port).map_or(0, |(_, drops)| drops);
     eprintln!(
         "flood: {FLOOD} datagrams, {expected} messages to refuse, in {flood_s:.2} s; kernel dropped {dropped}"
     );
@@ -618,6 +647,22 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
     // Let the logger catch up and a /stats record follow, and the error summary go out.
     std::thread::sleep(Duration::from_millis(2200));
     let flood_replies = d.drain_replies();
+
+    // Timetagged moves are held boundedly: MAX_PENDING wait, the rest are refused; /arm/stop
+    // drops those waiting, so that none moves the arm when due.
+    let due = unix_ns() + 2_000_000_000;
+    let too_many = 44;
+    for _ in 0..MAX_PENDING + too_many {
+        let p = OscPacket::Bundle(rosc::OscBundle {
+            timetag: thirdarm_daemon::osc::timetag::from_unix_ns(due),
+            content: vec![OscPacket::Message(OscMessage {
+                addr: "/arm/shoulder/angle".into(),
+                args: vec![OscType::Float(-0.5)],
+            })],
+        });
+        pacer.send(&d, &rosc::encoder::encode(&p).unwrap());
+    }
+    d.send("/arm/stop", vec![]);
 
     // A valid command still moves the arm.
     d.send("/arm/shoulder/angle", vec![OscType::Float(0.5)]);
@@ -627,13 +672,23 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
         "the shoulder reached 0.5 rad after the flood (at {})",
         d.servo_position(1)
     );
-    std::thread::sleep(Duration::from_millis(1100));
+    // Past the held moves' time (and a /stats record later), the shoulder is still there.
+    let past_due = Duration::from_nanos((due + 1_100_000_000).saturating_sub(unix_ns()));
+    std::thread::sleep(past_due.max(Duration::from_millis(1100)));
+    assert!(
+        (d.servo_position(1) - 0.5).abs() < 0.01,
+        "a held move ran after /arm/stop: shoulder at {}",
+        d.servo_position(1)
+    );
+    let dropped = dropped.max(pacer.drain());
     let f = d.daemon.shutdown();
 
-    // Every bad message was refused, none accepted; only the kernel may have lost some (a
-    // dropped datagram held at most 4 messages).
-    assert_eq!(f.osc.accepted, 1, "{:?}", f.osc);
-    assert_eq!(f.osc.received, f.osc.rejected + 1, "{:?}", f.osc);
+    // Every bad message was refused, none accepted (but the held moves, the stop and the last
+    // move); only the kernel may have lost some (a dropped datagram held at most 4 messages).
+    let accepted = MAX_PENDING as u64 + 2;
+    let expected = expected + too_many as u64;
+    assert_eq!(f.osc.accepted, accepted, "{:?}", f.osc);
+    assert_eq!(f.osc.received, f.osc.rejected + accepted, "{:?}", f.osc);
     assert!(
         f.osc.rejected <= expected,
         "{} > {expected}",
@@ -705,21 +760,21 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
     let window_s = flood_s + 2.2;
     eprintln!(
         "error replies: {individual} sent, {suppressed} suppressed, for {} rejections in {window_s:.1} s",
-        f.osc.rejected
+        flood_rejected
     );
     assert!(
         individual as f64 <= 20.0 + 10.0 * window_s + 2.0,
         "{individual} error replies in {window_s:.1} s"
     );
-    assert!(individual * 20 < f.osc.rejected);
+    assert!(individual * 20 < flood_rejected);
     let faults = events(&log)
         .iter()
         .filter(|m| m.value["kind"] == "fault")
         .count() as u64;
     assert!(
-        individual + suppressed >= f.osc.rejected
-            && individual + suppressed <= f.osc.rejected + faults,
+        individual + suppressed >= flood_rejected
+            && individual + suppressed <= flood_rejected + faults,
         "sent {individual} + suppressed {suppressed} vs {} rejections, {faults} faults",
-        f.osc.rejected
+        flood_rejected
     );
 }

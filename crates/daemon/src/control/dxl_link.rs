@@ -33,6 +33,25 @@ impl DxlLink {
     }
 }
 
+impl DxlLink {
+    /// The same one-byte value to a register of every servo in `ids`, in one sync write.
+    fn sync_write_byte(
+        &mut self,
+        reg: &table::Register,
+        ids: &[u8],
+        value: u8,
+    ) -> Result<(), LinkError> {
+        let v = [value];
+        let mut blocks = [(0u8, &v[..]); MAX_SERVOS];
+        for (b, &id) in blocks.iter_mut().zip(ids) {
+            b.0 = id;
+        }
+        self.bus
+            .sync_write(reg.address, 1, &blocks[..ids.len()])
+            .map_err(|e| link_error(&e))
+    }
+}
+
 fn link_error(e: &BusError) -> LinkError {
     match e {
         BusError::Disconnected { .. } | BusError::Open { .. } => LinkError::Disconnected,
@@ -131,25 +150,11 @@ impl ServoLink for DxlLink {
     }
 
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), LinkError> {
-        let v = [u8::from(on)];
-        let mut blocks = [(0u8, &v[..]); MAX_SERVOS];
-        for (b, &id) in blocks.iter_mut().zip(ids) {
-            b.0 = id;
-        }
-        self.bus
-            .sync_write(mx64::TORQUE_ENABLE.address, 1, &blocks[..ids.len()])
-            .map_err(|e| link_error(&e))
+        self.sync_write_byte(&mx64::TORQUE_ENABLE, ids, u8::from(on))
     }
 
     fn set_watchdog(&mut self, ids: &[u8], ms: u32) -> Result<(), LinkError> {
-        let v = [(ms / 20).min(127) as u8];
-        let mut blocks = [(0u8, &v[..]); MAX_SERVOS];
-        for (b, &id) in blocks.iter_mut().zip(ids) {
-            b.0 = id;
-        }
-        self.bus
-            .sync_write(mx64::BUS_WATCHDOG.address, 1, &blocks[..ids.len()])
-            .map_err(|e| link_error(&e))
+        self.sync_write_byte(&mx64::BUS_WATCHDOG, ids, (ms / 20).min(127) as u8)
     }
 
     fn position_limits(&mut self, id: u8) -> Result<(f64, f64), LinkError> {

@@ -15,11 +15,11 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
 use dynamixel::table;
-use ident::logformat::{CommandMsg, StateMsg};
+use ident::logformat::{CommandMsg, StateMsg, StatsMsg};
 
 use super::core::ControlCore;
 use super::link::{LinkError, ServoLink, ServoReading};
-use crate::logger::record::{BusState, Fault, JointIx, LoopStats, RtEvent, RtRecord};
+use crate::logger::record::{BusState, Fault, JointIx, RtEvent, RtRecord};
 use crate::loopstats::{JitterHistogram, JitterSummary};
 use crate::rt;
 
@@ -251,7 +251,7 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
                 next_stats += 1_000_000_000;
                 let s = window.summary();
                 window.clear();
-                let stats = LoopStats {
+                let stats = StatsMsg {
                     ticks,
                     overruns,
                     jitter_p50_us: s.p50_us,
@@ -259,6 +259,9 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
                     jitter_max_us: s.max_us,
                     bus_errors: self.bus_errors,
                     timeouts: self.timeouts,
+                    // Counted by the logger.
+                    osc_rejected: 0,
+                    log_dropped: 0,
                 };
                 let t = self.unix(now);
                 self.push(RtRecord::Stats { t_ns: t, stats });

@@ -431,15 +431,9 @@ impl Worker {
             }
             RtRecord::Stats { t_ns, stats } => {
                 let msg = StatsMsg {
-                    ticks: stats.ticks,
-                    overruns: stats.overruns,
-                    jitter_p50_us: stats.jitter_p50_us,
-                    jitter_p99_us: stats.jitter_p99_us,
-                    jitter_max_us: stats.jitter_max_us,
-                    bus_errors: stats.bus_errors,
-                    timeouts: stats.timeouts,
                     osc_rejected: self.osc_rejected,
                     log_dropped: self.counters.dropped.load(Ordering::Relaxed),
+                    ..stats
                 };
                 self.with_file(|f| f.stats(t_ns, &msg));
             }

@@ -1,7 +1,7 @@
 //! What the control thread hands the logger: small `Copy` records that cross a wait-free queue
 //! without allocating. The logger thread turns them into the MCAP messages of `ident::logformat`.
 
-use ident::logformat::{CommandMsg, EventMsg, StateMsg};
+use ident::logformat::{CommandMsg, EventMsg, StateMsg, StatsMsg};
 
 /// A joint, by its index in the configuration's joint list.
 pub type JointIx = u8;
@@ -36,12 +36,13 @@ pub enum RtRecord {
         /// Link angle, rad.
         angle: f64,
     },
-    /// The control loop's counters, once a second (`/stats`, completed by the logger).
+    /// The control loop's counters, once a second (`/stats`); the logger fills in
+    /// `osc_rejected` and `log_dropped`, which it counts.
     Stats {
         /// Tick time, Unix ns.
         t_ns: u64,
-        /// The loop's part of the statistics.
-        stats: LoopStats,
+        /// The statistics.
+        stats: StatsMsg,
     },
     /// Something happened (`/events`).
     Event {
@@ -50,25 +51,6 @@ pub enum RtRecord {
         /// What.
         event: RtEvent,
     },
-}
-
-/// The control loop's part of `/stats`; the logger adds the OSC and logging counts.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LoopStats {
-    /// Ticks since start.
-    pub ticks: u64,
-    /// Ticks that missed their deadline since start.
-    pub overruns: u64,
-    /// Median wake-up lateness over the last second, us.
-    pub jitter_p50_us: f64,
-    /// 99th percentile over the last second, us.
-    pub jitter_p99_us: f64,
-    /// Largest over the last second, us.
-    pub jitter_max_us: f64,
-    /// Failed bus transactions since start.
-    pub bus_errors: u64,
-    /// Replies that did not come in time since start.
-    pub timeouts: u64,
 }
 
 /// A discrete event of the control thread.
