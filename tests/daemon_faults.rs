@@ -721,6 +721,12 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
         refused.iter().all(|e| !e.is_empty()),
         "every one has a reason"
     );
+    let refused_held = refused
+        .iter()
+        .filter(|e| e.contains("timetagged commands are already waiting"))
+        .count();
+    assert_eq!(refused_held, too_many, "held beyond MAX_PENDING");
+    let flood_rejected = f.osc.rejected - too_many as u64;
     for reason in [
         "deeper than 16",
         "beyond osc.max_ahead_s",

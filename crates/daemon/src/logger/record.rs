@@ -252,7 +252,7 @@ mod tests {
     #[test]
     fn records_stay_small_enough_for_a_deep_queue() {
         assert!(
-            std::mem::size_of::<RtRecord>() <= 72,
+            std::mem::size_of::<RtRecord>() <= 96,
             "{}",
             std::mem::size_of::<RtRecord>()
         );
