@@ -107,6 +107,30 @@ const CASES: &[Case] = &[
         offset: 7,
         says: &["57600 baud", "bus.baud"],
     },
+    Case {
+        what: "a value out of range",
+        from: "rate_hz = 1000 ",
+        to: "rate_hz = 5000 ",
+        value: "rate_hz = 5000",
+        offset: 10,
+        says: &["loop.rate_hz = 5000", "50..=2000"],
+    },
+    Case {
+        what: "a value of the wrong type",
+        from: "baud = 2000000\n",
+        to: "baud = \"fast\"\n",
+        value: "baud = \"fast\"",
+        offset: 7,
+        says: &["\"fast\"", "expected"],
+    },
+    Case {
+        what: "a TOML syntax error",
+        from: "[osc]\n",
+        to: "[osc\n",
+        value: "[osc\n",
+        offset: 4,
+        says: &["unclosed table"],
+    },
 ];
 
 /// 1-based line and column (in characters) of byte `at` of `text`.
@@ -232,5 +256,65 @@ fn run_help_documents_the_simulator() {
     let help = String::from_utf8_lossy(&out.stdout);
     for opt in ["--sim", "--config", "--sim-link", "--log-dir", "--listen"] {
         assert!(help.contains(opt), "run --help lacks {opt}: {help}");
+    }
+}
+
+#[test]
+fn run_sim_for_a_duration_exits_0_with_a_report_and_a_finished_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let logs = dir.path().join("logs");
+    let report = dir.path().join("report.json");
+    let bus = dir.path().join("bus");
+    let started = Instant::now();
+    let out = thirdarm(&[
+        "run",
+        "--sim",
+        "--duration",
+        "1",
+        "--no-realtime",
+        "--listen",
+        "127.0.0.1:0",
+        "--sim-link",
+        bus.to_str().unwrap(),
+        "--log-dir",
+        logs.to_str().unwrap(),
+        "--report-json",
+        report.to_str().unwrap(),
+    ]);
+    let took = started.elapsed().as_secs_f64();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(took >= 1.0, "stopped before its duration: {took} s");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let seconds = r["seconds"].as_f64().unwrap();
+    let ticks = r["ticks"].as_u64().unwrap();
+    assert!((1.0..took + 0.1).contains(&seconds), "{r}");
+    // 1 kHz; a loaded machine may lose some ticks to overruns, never gain any.
+    assert!(
+        ticks as f64 >= 500.0 && ticks as f64 <= 1000.0 * seconds + 10.0,
+        "{r}"
+    );
+    let files = r["logs"].as_array().unwrap();
+    assert_eq!(files.len(), 1, "{r}");
+    let bytes = std::fs::read(files[0].as_str().unwrap()).unwrap();
+    assert!(bytes.ends_with(mcap::MAGIC), "the log is finished");
+    assert!(!bus.exists(), "the simulator's pty link is removed at exit");
+}
+
+#[test]
+fn bad_run_options_exit_2_naming_the_option() {
+    for (args, names) in [
+        (&["run", "--sim", "--duration", "0"][..], "--duration"),
+        (&["run", "--sim", "--duration=nan"][..], "--duration"),
+        (
+            &["run", "--sim-link", "/nonexistent/bus"][..],
+            "required arguments were not provided:\n  --sim\n",
+        ),
+        (&["run", "--sim", "--listen", "localhost:x"][..], "--listen"),
+    ] {
+        let out = thirdarm(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(names), "{args:?}: {stderr}");
     }
 }

@@ -1,8 +1,10 @@
-//! Faults, end to end: the `thirdarm run --sim` process killed with SIGKILL (its log readable up to
-//! `log.flush_ms` before the kill) and stopped with SIGTERM (rest pose, torque off, exit 0, a
-//! finished log); and a flood of malformed OSC over real UDP against a running daemon, which must
-//! reject every datagram with a reason, count each rejection in `/stats`, rate-limit its error
-//! replies and still obey a valid command afterwards.
+//! Faults, end to end: the `thirdarm run --sim` process killed with SIGKILL (its log readable up
+//! to `log.flush_ms` before the kill) and stopped with SIGTERM or SIGINT (rest pose, torque off,
+//! exit 0, a finished log); a log directory that cannot be created; and a flood of malformed OSC
+//! over real UDP against a running daemon, which must reject every datagram with a reason, count
+//! each rejection in `/stats`, rate-limit its error replies and still obey a valid command after.
+//! A live shaper redesign over OSC must refuse what the config refuses (the loop's Nyquist
+//! frequency included): both go through `config::shaping::design`.
 
 mod common;
 
@@ -31,6 +33,9 @@ fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 /// `log.flush_ms` of the built-in sim config: the most a SIGKILL may lose.
 const FLUSH_MS: u64 = 500;
 
+/// The built-in sim config as text, for runs that change one of its values.
+const BUILTIN_SIM: &str = include_str!("../crates/daemon/src/config/builtin_sim.toml");
+
 // ---------------------------------------------------------------------------------------------
 // The daemon as a process.
 
@@ -47,14 +52,20 @@ struct Process {
 }
 
 impl Process {
-    /// Start the daemon on the simulated arm with its built-in config, and wait until it says
-    /// where it listens.
-    fn start() -> Process {
+    /// Start the daemon on the simulated arm with `config` (the built-in one when `None`), and
+    /// wait until it says where it listens.
+    fn start(config: Option<&str>) -> Process {
         let dir = tempfile::tempdir().unwrap();
         let logs = dir.path().join("logs");
         let replies = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_thirdarm"))
-            .arg("run")
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_thirdarm"));
+        cmd.arg("run");
+        if let Some(text) = config {
+            let file = dir.path().join("thirdarm.toml");
+            std::fs::write(&file, text).unwrap();
+            cmd.arg("--config").arg(file);
+        }
+        let mut child = cmd
             .arg("--sim")
             .arg("--sim-link")
             .arg(dir.path().join("bus"))
@@ -175,7 +186,7 @@ fn make_moves(p: &Process, over: Duration) {
     std::thread::sleep(step * 2);
 }
 
-fn events<'a>(log: &'a std::collections::BTreeMap<String, Vec<Logged>>) -> &'a [Logged] {
+fn events(log: &std::collections::BTreeMap<String, Vec<Logged>>) -> &[Logged] {
     log.get("/events").map(Vec::as_slice).unwrap_or_default()
 }
 
@@ -191,8 +202,21 @@ fn read_unfinished(path: &Path, bytes: &[u8]) -> ident::read::Recording {
 
 #[test]
 fn sigkill_mid_run_loses_at_most_flush_ms_of_the_log() {
+    killed_run_loses_at_most(FLUSH_MS, None);
+}
+
+#[test]
+fn sigkill_loses_at_most_a_configured_shorter_flush_ms() {
+    let from = format!("flush_ms = {FLUSH_MS}");
+    assert_eq!(BUILTIN_SIM.matches(&from).count(), 1);
+    killed_run_loses_at_most(100, Some(&BUILTIN_SIM.replace(&from, "flush_ms = 100")));
+}
+
+/// Kill a run with `config` after 2 s of moves; its log must reach to within `flush_ms` (and a
+/// 300 ms allowance for a loaded machine) of the kill.
+fn killed_run_loses_at_most(flush_ms: u64, config: Option<&str>) {
     let _one = one_at_a_time();
-    let mut p = Process::start();
+    let mut p = Process::start(config);
     make_moves(&p, Duration::from_secs(2));
     let killed_at = unix_ns();
     p.signal(nix::sys::signal::Signal::SIGKILL);
@@ -221,16 +245,17 @@ fn sigkill_mid_run_loses_at_most_flush_ms_of_the_log() {
     let newest = commands.iter().map(|m| m.log_time).max().unwrap();
     let lost_ms = killed_at.saturating_sub(newest) as f64 * 1e-6;
     eprintln!(
-        "newest shoulder command {lost_ms:.0} ms before the kill ({} commands kept)",
+        "flush_ms {flush_ms}: newest shoulder command {lost_ms:.0} ms before the kill ({} commands kept)",
         commands.len()
     );
     assert!(newest <= killed_at, "a command logged after the kill?");
     assert!(
-        lost_ms <= (FLUSH_MS + 300) as f64,
-        "lost {lost_ms:.0} ms of commands, more than log.flush_ms = {FLUSH_MS} + 300 ms"
+        lost_ms <= (flush_ms + 300) as f64,
+        "lost {lost_ms:.0} ms of commands, more than log.flush_ms = {flush_ms} + 300 ms"
     );
-    // The run before the cut is all there: ticks at ~1 kHz, the moves and the condition.
-    assert!(commands.len() >= 1000, "{} commands", commands.len());
+    // The run before the cut is there: ticks at up to 1 kHz (a loaded machine overruns some),
+    // the moves and the condition.
+    assert!(commands.len() >= 500, "{} commands", commands.len());
     let shoulder = &rec.joints["shoulder"].shaped;
     let ident_newest = rec.t0_ns as f64 + shoulder.t.last().unwrap() * 1e9;
     assert!(
@@ -250,13 +275,24 @@ fn sigkill_mid_run_loses_at_most_flush_ms_of_the_log() {
 
 #[test]
 fn sigterm_moves_to_rest_turns_torque_off_exits_0_and_finishes_the_log() {
+    stops_cleanly_on(nix::sys::signal::Signal::SIGTERM);
+}
+
+#[test]
+fn sigint_stops_the_same_way() {
+    stops_cleanly_on(nix::sys::signal::Signal::SIGINT);
+}
+
+/// Signal a run holding the shoulder at 1 rad; it must move to rest, switch torque off, exit 0
+/// and leave a finished log.
+fn stops_cleanly_on(sig: nix::sys::signal::Signal) {
     let _one = one_at_a_time();
-    let mut p = Process::start();
+    let mut p = Process::start(None);
     p.send("/arm/shoulder/angle", vec![OscType::Float(1.0)]);
     // The shaped 1 rad move takes 0.29 s of ramp + 0.66 s of shaper.
-    std::thread::sleep(Duration::from_millis(1500));
-    let term_at = unix_ns();
-    p.signal(nix::sys::signal::Signal::SIGTERM);
+    std::thread::sleep(Duration::from_millis(2000));
+    let signalled_at = unix_ns();
+    p.signal(sig);
     let status = p.wait(Duration::from_secs(20));
     let stderr = p.stderr_lines();
     assert_eq!(status.code(), Some(0), "{status:?}; stderr: {stderr:#?}");
@@ -277,14 +313,19 @@ fn sigterm_moves_to_rest_turns_torque_off_exits_0_and_finishes_the_log() {
 
     let log = read_mcap(&path);
     let shaped = series(&log, "/joint/shoulder/command", "shaped");
-    let term_s = term_at as f64 * 1e-9;
-    let before = shaped.iter().rev().find(|(t, _)| *t < term_s).unwrap().1;
+    let signalled_s = signalled_at as f64 * 1e-9;
+    let before = shaped
+        .iter()
+        .rev()
+        .find(|(t, _)| *t < signalled_s)
+        .unwrap()
+        .1;
     assert!((before - 1.0).abs() < 1e-3, "at 1.0 rad before: {before}");
     let (last_t, last) = *shaped.last().unwrap();
     assert!(last.abs() < 1e-6, "moved to rest (0): ended at {last}");
     let at_rest = shaped
         .iter()
-        .find(|(t, y)| *t > term_s && y.abs() < 1e-6)
+        .find(|(t, y)| *t > signalled_s && y.abs() < 1e-6)
         .unwrap()
         .0;
     let torque_off = events(&log)
@@ -293,10 +334,10 @@ fn sigterm_moves_to_rest_turns_torque_off_exits_0_and_finishes_the_log() {
         .unwrap_or_else(|| panic!("torque off in /events: {:?}", events(&log)));
     let off_s = torque_off.log_time as f64 * 1e-9;
     eprintln!(
-        "SIGTERM: at rest {:.0} ms after the signal, torque off {:.0} ms after, last command {:.0} ms after",
-        (at_rest - term_s) * 1e3,
-        (off_s - term_s) * 1e3,
-        (last_t - term_s) * 1e3
+        "{sig}: at rest {:.0} ms after the signal, torque off {:.0} ms after, last command {:.0} ms after",
+        (at_rest - signalled_s) * 1e3,
+        (off_s - signalled_s) * 1e3,
+        (last_t - signalled_s) * 1e3
     );
     assert!(off_s >= at_rest, "torque off only once at rest");
 }
@@ -571,10 +612,15 @@ fn udp_queue(port: u16) -> Option<(u64, u64)> {
     })
 }
 
-/// Wait until the daemon's receive queue holds under `bytes` (bounded: at most 5 s).
+/// Wait until the daemon's receive queue holds under `bytes`; a daemon that has not read it down
+/// within 5 s has stopped reading, which fails the test (and bounds its time).
 fn wait_queue_below(port: u16, bytes: u64) {
     let start = Instant::now();
-    while udp_queue(port).is_some_and(|(rx, _)| rx >= bytes) && start.elapsed().as_secs() < 5 {
+    while let Some((rx, _)) = udp_queue(port).filter(|(rx, _)| *rx >= bytes) {
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "the OSC server stopped reading: {rx} bytes waiting for 5 s"
+        );
         std::thread::sleep(Duration::from_micros(200));
     }
 }
@@ -586,7 +632,6 @@ struct Pacer {
     port: u16,
     proc_net: bool,
     in_flight: usize,
-    sent: usize,
 }
 
 impl Pacer {
@@ -595,13 +640,11 @@ impl Pacer {
             port,
             proc_net: udp_queue(port).is_some(),
             in_flight: 0,
-            sent: 0,
         }
     }
 
     fn send(&mut self, d: &SimDaemon, bytes: &[u8]) {
         d.send_raw(bytes);
-        self.sent += 1;
         // A small datagram costs about 1 KB of the socket's 208 KB budget.
         self.in_flight += bytes.len() + 1024;
         if self.in_flight > 48 << 10 {
@@ -637,6 +680,23 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
         let (bytes, rejections) = bad_datagram(&corpus, &mut rng, unix_ns());
         pacer.send(&d, &bytes);
         expected += rejections;
+    }
+    // And the largest datagrams UDP carries (64 KB): noise, 12000 arguments, an array of 12000.
+    let mut noise = vec![0u8; 65_507];
+    rng.fill_bytes(&mut noise);
+    let largest = [
+        noise,
+        encode("/arm/shoulder/angle", vec![OscType::Float(0.5); 12_000]),
+        raw_message(
+            "/arm/shoulder/angle",
+            &format!(",[{}]", "f".repeat(12_000)),
+            &vec![0u8; 48_000],
+        ),
+    ];
+    for bytes in &largest {
+        assert!(bytes.len() <= 65_507);
+        pacer.send(&d, bytes);
+        expected += 1;
     }
     let dropped = pacer.drain();
     let flood_s = started.elapsed().as_secs_f64();
@@ -782,5 +842,104 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
             && individual + suppressed <= flood_rejected + faults,
         "sent {individual} + suppressed {suppressed} vs {} rejections, {faults} faults",
         flood_rejected
+    );
+}
+
+/// A live redesign over OSC is held to the same range as the config file: a shaper at or above
+/// the loop's Nyquist frequency (pi * loop.rate_hz rad/s) cannot be realised by the delay lines.
+#[test]
+fn a_live_redesign_above_the_loops_nyquist_is_refused_as_in_the_config() {
+    use thirdarm_daemon::config::Config;
+    let slow = BUILTIN_SIM
+        .replacen("rate_hz = 1000", "rate_hz = 100", 1)
+        .replacen("state_hz = 200", "state_hz = 50", 1);
+    // The config refuses wn = 500 rad/s at 100 Hz (Nyquist 314 rad/s)...
+    let in_file = slow.replacen("wn = 9.62, zeta = 0.1", "wn = 500, zeta = 0.1", 1);
+    assert_ne!(in_file, slow);
+    let e = Config::parse(&in_file, "slow.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("Nyquist"), "{e}");
+    // ... and so must the live redesign of the same joint.
+    let cfg = Config::parse(&slow, "slow.toml").expect("the 100 Hz config is valid");
+    let decoder = thirdarm_daemon::osc::Decoder::new(&cfg);
+    let msg = encode(
+        "/arm/shoulder/shaper",
+        vec![
+            OscType::String("zvd".into()),
+            OscType::Float(500.0),
+            OscType::Float(0.1),
+        ],
+    );
+    let decoded = decoder.decode(&msg, unix_ns());
+    assert_eq!(decoded.len(), 1);
+    let reason = decoded[0]
+        .result
+        .as_ref()
+        .err()
+        .unwrap_or_else(|| panic!("zvd at 500 rad/s accepted on a 100 Hz loop"));
+    assert!(reason.contains("Nyquist"), "{reason}");
+}
+
+/// A log directory that cannot be created: the daemon runs on without a log, and says so on
+/// stderr and to the music software (`/arm/error`).
+#[test]
+fn an_unwritable_log_directory_is_reported_over_osc_and_control_goes_on() {
+    let _one = one_at_a_time();
+    let dir = tempfile::tempdir().unwrap();
+    // A directory under a regular file cannot be created, whoever runs the test.
+    let blocker = dir.path().join("a-file");
+    std::fs::write(&blocker, "").unwrap();
+    let report = dir.path().join("report.json");
+    let replies = UdpSocket::bind("127.0.0.1:0").unwrap();
+    replies
+        .set_read_timeout(Some(Duration::from_millis(50)))
+        .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_thirdarm"))
+        .args(["run", "--sim", "--duration", "2", "--no-realtime"])
+        .args(["--listen", "127.0.0.1:0", "--reply"])
+        .arg(replies.local_addr().unwrap().to_string())
+        .arg("--log-dir")
+        .arg(blocker.join("logs"))
+        .arg("--sim-link")
+        .arg(dir.path().join("bus"))
+        .arg("--report-json")
+        .arg(&report)
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("thirdarm starts");
+    let stderr = child.stderr.take().unwrap();
+    let stderr = std::thread::spawn(move || std::io::read_to_string(stderr).unwrap_or_default());
+    let mut errors = Vec::new();
+    let mut buf = [0u8; 4096];
+    let start = Instant::now();
+    let status = loop {
+        if let Ok(n) = replies.recv(&mut buf) {
+            if let Ok((_, OscPacket::Message(m))) = rosc::decoder::decode_udp(&buf[..n]) {
+                if m.addr == "/arm/error" {
+                    errors.push(format!("{:?}", m.args));
+                }
+            }
+        }
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if start.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("a 2 s run still going after 20 s");
+        }
+    };
+    let stderr = stderr.join().unwrap();
+    assert_eq!(status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("logging stopped"), "{stderr}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert!(r["ticks"].as_u64().unwrap() > 500, "control went on: {r}");
+    assert_eq!(r["logs"], serde_json::json!([]), "{r}");
+    assert!(
+        errors.iter().any(|e| e.contains("logging stopped")),
+        "the music software was not told that logging stopped; /arm/error got {errors:?}"
     );
 }

@@ -308,11 +308,17 @@ fn a_servo_hardware_error_is_logged_reported_and_the_others_hold() {
     let replies = d.drain_replies();
     let f = d.daemon.shutdown();
     let log = read_mcap(&f.logs[0]);
+    // (A loaded machine may add "did not answer" faults: look for the elbow's.)
     let fault = log["/events"]
         .iter()
-        .find(|m| m.value["kind"] == "fault")
-        .expect("fault logged");
-    assert_eq!(fault.value["joint"], "elbow");
+        .find(|m| {
+            m.value["kind"] == "fault"
+                && m.value["joint"] == "elbow"
+                && m.value["message"]
+                    .as_str()
+                    .is_some_and(|t| t.contains("hardware error"))
+        })
+        .expect("the elbow's hardware error logged");
     assert!(
         fault.value["message"]
             .as_str()

@@ -166,7 +166,7 @@ impl Command {
     ) -> Result<Command, Rejected> {
         let j = cfg.joint(joint);
         let vtol = j.shaper.map_or(shaper::DEFAULT_VTOL, |s| s.vtol);
-        let impulses = design(kind, wn, zeta, vtol)
+        let impulses = design(kind, wn, zeta, vtol, cfg.control_loop.rate_hz)
             .map_err(|e| Rejected(format!("joint {}: {}", j.name, e.message())))?;
         Ok(Command::ShaperDesign {
             joint,

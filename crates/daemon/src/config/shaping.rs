@@ -32,12 +32,26 @@ impl ParamError {
     }
 }
 
-/// Design a shaper, refusing parameters outside the daemon's range or the design's own; `vtol`
-/// is used by the EI family only.
-pub fn design(kind: ShaperType, wn: f64, zeta: f64, vtol: f64) -> Result<Impulses, ParamError> {
+/// Design a shaper for a loop at `rate_hz`, refusing parameters outside the daemon's range, the
+/// loop's Nyquist frequency or the design's own; `vtol` is used by the EI family only. The config
+/// and live redesigns over OSC both come through here, so both refuse the same values.
+pub fn design(
+    kind: ShaperType,
+    wn: f64,
+    zeta: f64,
+    vtol: f64,
+    rate_hz: u32,
+) -> Result<Impulses, ParamError> {
     if !(wn.is_finite() && (WN_MIN..=WN_MAX).contains(&wn)) {
         return Err(ParamError::Wn(format!(
             "shaper wn = {wn} rad/s is out of range: allowed [{WN_MIN}, {WN_MAX}] rad/s"
+        )));
+    }
+    let nyquist = std::f64::consts::PI * f64::from(rate_hz);
+    if wn >= nyquist {
+        return Err(ParamError::Wn(format!(
+            "shaper wn = {wn} rad/s is not below the loop's Nyquist frequency pi * loop.rate_hz = \
+             {nyquist:.0} rad/s"
         )));
     }
     kind.design_with_tolerance(wn, zeta, vtol)
@@ -70,24 +84,28 @@ mod tests {
 
     #[test]
     fn each_bad_parameter_is_blamed_on_its_key() {
-        assert!(design(ShaperType::Zvd, 9.62, 0.1, 0.05).is_ok());
+        assert!(design(ShaperType::Zvd, 9.62, 0.1, 0.05, 1000).is_ok());
         assert!(matches!(
-            design(ShaperType::Zvd, f64::NAN, 0.1, 0.05),
+            design(ShaperType::Zvd, f64::NAN, 0.1, 0.05, 1000),
             Err(ParamError::Wn(_))
         ));
         assert!(matches!(
-            design(ShaperType::Zvd, 0.1, 0.1, 0.05),
+            design(ShaperType::Zvd, 0.1, 0.1, 0.05, 1000),
             Err(ParamError::Wn(_))
         ));
         assert!(matches!(
-            design(ShaperType::Zvd, 9.62, 1.0, 0.05),
+            design(ShaperType::Zvd, 9.62, 1.0, 0.05, 1000),
             Err(ParamError::Zeta(_))
         ));
         assert!(matches!(
-            design(ShaperType::Ei, 9.62, 0.1, 0.0),
+            design(ShaperType::Ei, 9.62, 0.1, 0.0, 1000),
             Err(ParamError::Vtol(_))
         ));
-        let m = design(ShaperType::Ei, 9.62, 0.5, 0.05).unwrap_err();
+        let m = design(ShaperType::Ei, 9.62, 0.5, 0.05, 1000).unwrap_err();
+        assert!(matches!(
+            design(ShaperType::Zvd, 500.0, 0.1, 0.05, 100),
+            Err(ParamError::Wn(_))
+        ));
         assert!(m.message().contains("zeta = 0.5"), "{m:?}");
     }
 }

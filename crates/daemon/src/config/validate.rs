@@ -414,7 +414,7 @@ impl Ctx<'_> {
             Some(v) => *v.get_ref(),
             None => DEFAULT_VTOL,
         };
-        let impulses = design(kind, wn, zeta, vtol).map_err(|e| {
+        let impulses = design(kind, wn, zeta, vtol, lp.rate_hz).map_err(|e| {
             let span = match (&e, &r.vtol) {
                 (ParamError::Wn(_), _) => r.wn.span(),
                 (ParamError::Zeta(_), _) => r.zeta.span(),
@@ -423,10 +423,6 @@ impl Ctx<'_> {
             };
             self.err(span, format!("joint {joint}: {}", e.message()))
         })?;
-        let nyquist = std::f64::consts::PI * f64::from(lp.rate_hz);
-        if wn >= nyquist {
-            return Err(self.err(r.wn.span(), format!("joint {joint}: shaper wn = {wn} rad/s is not below the loop's Nyquist frequency pi * loop.rate_hz = {nyquist:.0} rad/s")));
-        }
         let enabled = r.enabled.as_ref().is_none_or(|e| *e.get_ref());
         Ok(ShaperConfig {
             kind,

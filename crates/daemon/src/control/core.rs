@@ -85,14 +85,8 @@ impl ControlCore {
         let mut joints = Vec::with_capacity(cfg.joints.len());
         for j in &cfg.joints {
             let (design, kind, wn, zeta, enabled) = match j.shaper {
-                Some(s) => (
-                    config::design(s.kind, s.wn, s.zeta, s.vtol)
-                        .map_err(|e| anyhow::anyhow!("joint {}: {}", j.name, e.message()))?,
-                    Some(s.kind),
-                    s.wn,
-                    s.zeta,
-                    s.enabled,
-                ),
+                // Designed and validated when the config was read.
+                Some(s) => (s.impulses, Some(s.kind), s.wn, s.zeta, s.enabled),
                 None => (Impulses::IDENTITY, None, 0.0, 0.0, false),
             };
             let mut shaper = StreamingShaper::new(

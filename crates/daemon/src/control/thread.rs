@@ -128,6 +128,8 @@ pub struct ControlLoop<'a, L: ServoLink> {
     bus_errors: u64,
     timeouts: u64,
     latency: JitterHistogram,
+    /// Monotonic ns of the last goal write that went out.
+    last_write: u64,
 }
 
 impl<'a, L: ServoLink> ControlLoop<'a, L> {
@@ -168,6 +170,7 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             bus_errors: 0,
             timeouts: 0,
             latency: JitterHistogram::new(),
+            last_write: 0,
             params,
         }
     }
@@ -353,6 +356,7 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             self.link.set_watchdog(&self.ids, self.params.watchdog_ms)?;
         }
         self.faulted.fill(false);
+        self.last_write = 0;
         Ok(())
     }
 
@@ -413,6 +417,26 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             if let Err(e) = self.link.write_goals(&self.goals) {
                 return self.lost(now, e);
             }
+            // A gap in our writes longer than the servos' Bus Watchdog has stopped them (goal
+            // writes refused until it is cleared): clear and re-arm it, and say so.
+            let wd_ns = u64::from(self.params.watchdog_ms) * 1_000_000;
+            if wd_ns > 0 && self.last_write > 0 && now.saturating_sub(self.last_write) >= wd_ns {
+                let rearmed = self.link.set_watchdog(&self.ids, 0).is_ok()
+                    && self
+                        .link
+                        .set_watchdog(&self.ids, self.params.watchdog_ms)
+                        .is_ok();
+                if rearmed {
+                    self.event(
+                        t,
+                        RtEvent::Fault {
+                            joint: None,
+                            fault: Fault::WatchdogRearmed,
+                        },
+                    );
+                }
+            }
+            self.last_write = now;
             if let Some(received) = req.oldest_received {
                 self.latency.record(received.elapsed().as_nanos() as u64);
             }

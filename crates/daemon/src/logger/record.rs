@@ -122,6 +122,9 @@ pub enum Fault {
     UnknownNote(u8),
     /// A live redesign was longer than the joint's delay line holds; the old shaper stays.
     ShaperTooLong,
+    /// The control loop wrote nothing for longer than the Bus Watchdog, which has stopped the
+    /// servos; it was cleared and armed again.
+    WatchdogRearmed,
     /// The servo's Return Delay Time is not `bus.return_delay_us` and its torque was on, so it
     /// could not be written: replies may miss their deadlines.
     ReturnDelayDiffers,
@@ -164,6 +167,10 @@ impl Fault {
             Fault::BadReply => "corrupt or failed reply from servo".into(),
             Fault::NoteQueueFull(n) => format!("note {n} dropped: too many notes pending"),
             Fault::UnknownNote(n) => format!("note {n} is not in the note map"),
+            Fault::WatchdogRearmed => {
+                "control stalled longer than the bus watchdog, which stopped the servos; re-armed"
+                    .into()
+            }
             Fault::ReturnDelayDiffers => {
                 "return delay differs from bus.return_delay_us and torque is on; \
                  switch torque off (/arm/torque 0) and back on to set it"
