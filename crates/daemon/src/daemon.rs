@@ -18,7 +18,7 @@ use crate::control::core::ControlCore;
 use crate::control::dxl_link::DxlLink;
 use crate::control::thread::{BusRequests, ControlLoop, LoopParams, LoopShared, RunReport};
 use crate::logger::record::{Fault, RtEvent};
-use crate::logger::{LogCounters, Logger, LoggerConfig, Notice};
+use crate::logger::{Logger, LoggerConfig, Notice};
 use crate::osc::{self, OscHandle, Replier};
 use crate::simarm::{self, SimArm};
 use crate::telemetry::Telemetry;
@@ -85,10 +85,6 @@ impl Daemon {
 
         // The logger reports through OSC once the server exists.
         let replier: Arc<OnceLock<Replier>> = Arc::new(OnceLock::new());
-        let counters = Arc::new(LogCounters {
-            dropped: shared.log_dropped.clone(),
-            ..LogCounters::default()
-        });
         let logger = {
             let replier = replier.clone();
             Logger::spawn(
@@ -100,7 +96,7 @@ impl Daemon {
                     config_json: serde_json::to_value(&*cfg)?,
                 },
                 records_rx,
-                counters,
+                shared.log_dropped.clone(),
                 Box::new(move |notice| match notice {
                     Notice::Error(msg) => {
                         tracing::error!("{msg}");

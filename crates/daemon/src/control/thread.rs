@@ -27,9 +27,6 @@ use crate::rt;
 pub const RETRY_MS: u64 = 500;
 /// Longest the exit move to the rest pose may take before torque goes off anyway, s.
 pub const EXIT_MOVE_TIMEOUT_S: u64 = 10;
-/// Most joints the thread handles (fixed-size per-joint arrays).
-pub const MAX_JOINTS: usize = crate::config::MAX_JOINTS;
-
 /// Fixed parameters of the loop.
 #[derive(Debug, Clone)]
 pub struct LoopParams {
@@ -58,8 +55,6 @@ pub struct LoopShared {
     pub shutdown: AtomicBool,
     /// Set when the thread has finished.
     pub finished: AtomicBool,
-    /// Overruns so far.
-    pub overruns: AtomicU64,
     /// Records dropped because the logger queue was full.
     pub log_dropped: Arc<AtomicU64>,
 }
@@ -135,7 +130,7 @@ pub struct ControlLoop<'a, L: ServoLink> {
 impl<'a, L: ServoLink> ControlLoop<'a, L> {
     /// A loop for `core` on `link` (allocates its buffers here).
     pub fn new(
-        params: LoopParams,
+        mut params: LoopParams,
         core: ControlCore,
         link: L,
         records: rtrb::Producer<RtRecord>,
@@ -164,7 +159,7 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             readings: vec![Ok(ServoReading::default()); n],
             positions: vec![f64::NAN; n],
             faulted: vec![false; n],
-            ids: params.ids.clone(),
+            ids: std::mem::take(&mut params.ids),
             groups,
             torque: false,
             bus_errors: 0,
@@ -173,11 +168,6 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             last_write: 0,
             params,
         }
-    }
-
-    /// How many sync-read groups the servos were split into so that each read fits a tick.
-    pub fn read_groups(&self) -> usize {
-        self.groups
     }
 
     fn push(&mut self, r: RtRecord) {
@@ -274,7 +264,6 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             let done = rt::monotonic_ns();
             if done > next {
                 overruns += 1;
-                self.shared.overruns.store(overruns, Ordering::Relaxed);
                 next = done + period;
             }
         }
@@ -367,6 +356,9 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
             self.event(t, e);
         }
         evs.len = 0;
+        self.shared
+            .log_dropped
+            .fetch_add(std::mem::take(&mut evs.overflow), Ordering::Relaxed);
     }
 
     fn tick(&mut self, now: u64, tick_no: u64, phase: Phase) -> Phase {
@@ -537,6 +529,8 @@ impl<'a, L: ServoLink> ControlLoop<'a, L> {
 struct EventBuf {
     items: [RtEvent; 32],
     len: usize,
+    /// Events beyond capacity, counted as dropped log records.
+    overflow: u64,
 }
 
 impl EventBuf {
@@ -544,12 +538,15 @@ impl EventBuf {
         Self {
             items: [RtEvent::Bus(BusState::Connected); 32],
             len: 0,
+            overflow: 0,
         }
     }
     fn push(&mut self, e: RtEvent) {
         if self.len < self.items.len() {
             self.items[self.len] = e;
             self.len += 1;
+        } else {
+            self.overflow += 1;
         }
     }
 }

@@ -102,17 +102,6 @@ impl LogSender {
     }
 }
 
-/// Counters shared between the logger and its producers.
-#[derive(Debug, Default)]
-pub struct LogCounters {
-    /// Records dropped because a queue was full (both producers add here).
-    pub dropped: Arc<AtomicU64>,
-    /// Records lost because no file could be written.
-    pub lost: AtomicU64,
-    /// Messages written.
-    pub written: AtomicU64,
-}
-
 /// What the logger passes on to the music software and the operator as it goes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Notice<'a> {
@@ -164,16 +153,16 @@ pub struct Logger {
     thread: Option<JoinHandle<LogOutcome>>,
     current: Arc<Mutex<Option<PathBuf>>>,
     failure: Arc<Mutex<Option<String>>>,
-    counters: Arc<LogCounters>,
     sender: LogSender,
 }
 
 impl Logger {
-    /// Start the logger thread. `rt` is the consumer end of the control thread's queue.
+    /// Start the logger thread. `rt` is the consumer end of the control thread's queue; `dropped`
+    /// counts records either producer had to drop (a full queue).
     pub fn spawn(
         cfg: LoggerConfig,
         rt: rtrb::Consumer<RtRecord>,
-        counters: Arc<LogCounters>,
+        dropped: Arc<AtomicU64>,
         notify: NoticeFn,
     ) -> std::io::Result<Logger> {
         let (tx, rx) = mpsc::sync_channel(CHANNEL_CAPACITY);
@@ -182,13 +171,13 @@ impl Logger {
         let failure = Arc::new(Mutex::new(None));
         let sender = LogSender {
             tx,
-            dropped: counters.dropped.clone(),
+            dropped: dropped.clone(),
         };
         let worker = Worker {
             cfg,
             rt,
             rx,
-            counters: counters.clone(),
+            dropped,
             notify,
             osc_rejected: 0,
             current: current.clone(),
@@ -211,7 +200,6 @@ impl Logger {
             thread: Some(thread),
             current,
             failure,
-            counters,
             sender,
         })
     }
@@ -229,11 +217,6 @@ impl Logger {
     /// Why logging is stopped, while it is.
     pub fn failure(&self) -> Option<String> {
         self.failure.lock().ok().and_then(|g| g.clone())
-    }
-
-    /// The counters.
-    pub fn counters(&self) -> &Arc<LogCounters> {
-        &self.counters
     }
 
     /// Drain what is queued, write the summary, close the file.
@@ -259,7 +242,8 @@ struct Worker {
     cfg: LoggerConfig,
     rt: rtrb::Consumer<RtRecord>,
     rx: Receiver<Record>,
-    counters: Arc<LogCounters>,
+    /// Records dropped by both producers (for `/stats`).
+    dropped: Arc<AtomicU64>,
     notify: NoticeFn,
     /// Rejected OSC messages seen on `/osc/in`.
     osc_rejected: u64,
@@ -405,15 +389,10 @@ impl Worker {
     }
 
     fn with_file(&mut self, op: impl FnOnce(&mut McapFile) -> anyhow::Result<()>) {
-        match self.file.as_mut() {
-            Some(f) => match op(f) {
-                Ok(()) => {
-                    self.counters.written.fetch_add(1, Ordering::Relaxed);
-                }
-                Err(e) => self.fail(e),
-            },
-            None => {
-                self.counters.lost.fetch_add(1, Ordering::Relaxed);
+        // Without a file (logging stopped) the record is lost; the failure was reported.
+        if let Some(f) = self.file.as_mut() {
+            if let Err(e) = op(f) {
+                self.fail(e);
             }
         }
     }
@@ -432,7 +411,7 @@ impl Worker {
             RtRecord::Stats { t_ns, stats } => {
                 let msg = StatsMsg {
                     osc_rejected: self.osc_rejected,
-                    log_dropped: self.counters.dropped.load(Ordering::Relaxed),
+                    log_dropped: self.dropped.load(Ordering::Relaxed),
                     ..stats
                 };
                 self.with_file(|f| f.stats(t_ns, &msg));
