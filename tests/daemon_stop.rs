@@ -106,21 +106,30 @@ fn while_connecting_it_says_what_it_waits_for_once_a_second_and_stops_at_once() 
     let dir = tempfile::tempdir().unwrap();
     let link = dir.path().join("bus");
     let mut sim = start_sim(&link, &["--servos", "1,2,3"]);
-    let mut p = Process::start_on_port(&config_on_port(link.to_str().unwrap()));
+    let mut p = Process::start_on_port(&config_on_sim(&link));
     let started = Instant::now();
     let waiting = "connecting, waiting";
     let mut said = Vec::new();
+    // How many of those name the silent stick (a reply of another servo the loaded machine
+    // delayed past its deadline may be the newest reason once).
+    let mut stick = 0;
     while started.elapsed() < Duration::from_millis(3500) {
         let Some(line) = p.next_line(Duration::from_millis(3600).saturating_sub(started.elapsed()))
         else {
             break;
         };
         if line.contains(waiting) {
+            stick += usize::from(line.contains("stick: connecting, waiting: no answer"));
             said.push(started.elapsed());
         }
         assert!(!line.contains("bus connected"), "{line}");
     }
-    eprintln!("said it waits for the stick at {said:?}");
+    eprintln!("said it waits at {said:?}, {stick} times for the stick");
+    assert!(
+        2 * stick > said.len(),
+        "{stick} of {} name the stick",
+        said.len()
+    );
     // At 0, 1, 2 and 3 s after the start (give or take the start itself).
     assert!(
         (3..=5).contains(&said.len()),

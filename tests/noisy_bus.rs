@@ -15,7 +15,6 @@ use rosc::OscType;
 const NOISE_S: f64 = 5.0;
 
 #[test]
-#[ignore = "not met yet: through this noise the daemon does not connect within 3 s (connect sequence to fix)"]
 fn connects_through_line_noise_and_settles_on_the_last_goal_once_it_stops() {
     let _one = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
@@ -37,11 +36,8 @@ fn connects_through_line_noise_and_settles_on_the_last_goal_once_it_stops() {
         ],
     );
     let noisy_since = Instant::now();
-    let port = format!("port = \"{}\"", link.display());
-    let config = BUILTIN_SIM.replacen("port = \"sim\"", &port, 1);
-    assert!(config.contains(&port));
     let started = Instant::now();
-    let mut p = Process::start_on_port(&config);
+    let mut p = Process::start_on_port(&config_on_sim(&link));
 
     let mut waiting = Vec::new();
     let connected_after = loop {

@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 
 use rosc::{OscMessage, OscPacket, OscType};
 
+use super::BUILTIN_SIM;
+
 /// The process tests of a binary run one at a time: each runs a 1 kHz loop on a simulated bus,
 /// and the machine they run on may have two cores.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -185,13 +187,41 @@ impl Drop for Process {
     }
 }
 
-/// `thirdarm sim` at `link` with `extra` arguments (servos, line noise); returns once the pty
-/// can be opened. The caller kills it.
+/// The built-in 3rdArm config on a `thirdarm sim` started by [`start_sim`] at `link`.
+///
+/// Two of the built-in values fit only the simulator the daemon runs in its own process: a
+/// separate simulator process is a real serial peer, whose replies the scheduler of a loaded
+/// 2-core test machine delays as a USB adapter would (the in-process simulator instead tells its
+/// own stalls apart), so the bus gets a USB allowance of 2 ms, a U2D2's at latency timer 1 ms
+/// plus a frame; and [`start_sim`] accounts bus time at the config's baud rate.
+pub fn config_on_sim(link: &Path) -> String {
+    let port = format!("port = \"{}\"", link.display());
+    let allowance = "usb_allowance_us = 2000";
+    let config = BUILTIN_SIM.replacen("port = \"sim\"", &port, 1).replacen(
+        "usb_allowance_us = 0",
+        allowance,
+        1,
+    );
+    assert!(config.contains(&port) && config.contains(allowance));
+    config
+}
+
+/// `bus.baud` of the built-in config.
+fn builtin_baud() -> &'static str {
+    BUILTIN_SIM
+        .lines()
+        .find_map(|l| l.strip_prefix("baud = "))
+        .expect("the built-in config sets bus.baud")
+}
+
+/// `thirdarm sim` at `link`, at the built-in config's baud rate, with `extra` arguments (servos,
+/// line noise); returns once the pty can be opened. The caller kills it.
 pub fn start_sim(link: &Path, extra: &[&str]) -> Child {
     let mut child = Command::new(env!("CARGO_BIN_EXE_thirdarm"))
         .arg("sim")
         .arg("--link")
         .arg(link)
+        .args(["--baud", builtin_baud()])
         .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
