@@ -290,6 +290,44 @@ fn check_config_and_run_refuse_a_network_listen_without_osc_allow() {
         "{stderr}"
     );
     assert!(!logs.exists(), "a refused run started logging");
+    // --allow gives the list on the command line, checked like the file's.
+    let out = thirdarm(&[
+        "run",
+        "--sim",
+        "--listen",
+        "0.0.0.0:7400",
+        "--allow",
+        "127.0.0.1,10.0.0.0/33",
+        "--log-dir",
+        logs.to_str().unwrap(),
+        "--duration",
+        "1",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.starts_with("--allow: osc.allow: \"10.0.0.0/33\": \"/33\" is not a prefix length"),
+        "{stderr}"
+    );
+    let out = thirdarm(&[
+        "run",
+        "--sim",
+        "--listen",
+        "0.0.0.0:0",
+        "--allow",
+        "127.0.0.1,10.0.0.0/24",
+        "--log-dir",
+        logs.to_str().unwrap(),
+        "--no-realtime",
+        "--duration",
+        "1",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(
+        stderr.contains(" from 127.0.0.1/32, 10.0.0.0/24, "),
+        "{stderr}"
+    );
     // With the list (and a reply inside it) the file passes; a reply outside it does not.
     let allowed = open.replacen(
         "reply = \"127.0.0.1:7401\"",

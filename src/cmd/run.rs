@@ -42,6 +42,10 @@ pub struct Args {
     /// Override osc.reply: where errors, played notes and telemetry go.
     #[arg(long, value_name = "ADDR")]
     reply: Option<SocketAddr>,
+    /// Override osc.allow: the hosts that may send OSC, as addresses or CIDR ranges,
+    /// comma-separated (e.g. 192.168.1.20,10.0.0.0/24). Needed to --listen on a network address.
+    #[arg(long, value_name = "HOSTS", value_delimiter = ',')]
+    allow: Option<Vec<String>>,
     /// Stop by itself after this many seconds (measurements, demos).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -67,6 +71,9 @@ impl Args {
         }
         if let Some(a) = self.reply {
             o.push(Override::new("--reply", "osc.reply", a.to_string()));
+        }
+        if let Some(hosts) = &self.allow {
+            o.push(Override::new("--allow", "osc.allow", hosts.clone()));
         }
         o
     }
@@ -106,9 +113,15 @@ pub fn run(args: Args) -> CmdResult {
             no_realtime: args.no_realtime,
         },
     )?;
+    let allow = &daemon.config().osc.allow;
     tracing::info!(
-        "thirdarm running: OSC on {}, replies to {}, log {}",
+        "thirdarm running: OSC on {} from {}, replies to {}, log {}",
         daemon.osc_addr().map_or("-".into(), |a| a.to_string()),
+        allow
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
         daemon.config().osc.reply,
         daemon
             .log_file()

@@ -105,7 +105,7 @@ impl Process {
             match rx.recv_timeout(left) {
                 Ok(line) => {
                     if let Some(rest) = line.split("thirdarm running: OSC on ").nth(1) {
-                        let addr = rest.split(',').next().unwrap();
+                        let addr = rest.split(' ').next().unwrap();
                         break addr.parse().unwrap_or_else(|e| panic!("{addr}: {e}"));
                     }
                     seen.push(line);

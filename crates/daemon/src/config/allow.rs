@@ -71,7 +71,9 @@ impl FromStr for IpRange {
                 .parse::<u8>()
                 .ok()
                 .filter(|p| *p <= width)
-                .ok_or_else(|| format!("\"/{p}\" is not a prefix length of 0..={width}"))?,
+                .ok_or_else(|| {
+                    format!("\"{s}\": \"/{p}\" is not a prefix length of 0..={width}")
+                })?,
         };
         let network = match ip {
             IpAddr::V4(a) => IpAddr::V4(Ipv4Addr::from(
