@@ -61,8 +61,8 @@ const CASES: &[Case] = &[
     },
     Case {
         what: "a note's strike names a missing joint",
-        from: "strike = { joint = \"stick\", down = 0.6, hold_ms = 40 }",
-        to: "strike = { joint = \"drumstick\", down = 0.6, hold_ms = 40 }",
+        from: "strike = { joint = \"stick\", contact = 0.5, down = 0.6, hold_ms = 40 }",
+        to: "strike = { joint = \"drumstick\", contact = 0.5, down = 0.6, hold_ms = 40 }",
         value: "\"drumstick\"",
         offset: 0,
         says: &["drumstick", "shoulder, elbow, wrist, stick"],

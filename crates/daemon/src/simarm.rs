@@ -1,6 +1,7 @@
 //! The simulated 3rdArm of `thirdarm run --sim`: four MX-64(2.0) servos behind a pseudo-terminal
 //! (the daemon reaches them through the same serial code as hardware), the shoulder on an elastic
-//! mount whose link angle is reported as if by an IMU.
+//! mount whose link angle is reported as if by an IMU, and drum heads under the stick
+//! ([`drums`]).
 //!
 //! The mount is the seed paper's forced model (docs/reference.md, *Mount model*),
 //! `th'' + 2 zeta wn th' + wn^2 th = wn^2 u` with `u` the horn angle, stepped exactly by `shaper`'s
@@ -17,6 +18,8 @@ use shaper::{DiscretePlant, Hold, SecondOrder};
 
 use crate::config::Config;
 use crate::logger::{LogSender, Record};
+
+pub mod drums;
 
 /// Inertia of the links on the mount seen at the shoulder, kg·m²: it scales the spring's pull on
 /// the horn, `J wn^2 (th - u)`, which exists so that present current shows the load.
@@ -80,6 +83,11 @@ impl SimClock {
         let origin = self.origin_ns.map_or(origin, |o| o.min(origin));
         self.origin_ns = Some(origin);
         origin + self.elapsed_ns
+    }
+
+    /// The Unix time of the simulated instant `sim_ns` (as estimated so far).
+    fn unix_at(&self, sim_ns: u64) -> u64 {
+        self.origin_ns.unwrap_or_default() + sim_ns
     }
 }
 
@@ -169,8 +177,10 @@ pub struct SimArm {
     pub link: Arc<LinkAngle>,
 }
 
-/// Serve the config's servos on a pty at `link_path`, the mount on `cfg.sim.mount_joint`.
-pub fn spawn(cfg: &Config, link_path: &Path, imu: Option<LogSender>) -> anyhow::Result<SimArm> {
+/// Serve the config's servos on a pty at `link_path`, the mount on `cfg.sim.mount_joint` and,
+/// with `cfg.sim.drum_heads`, the drums under every striking joint. `log` takes the IMU's link
+/// angles and the drums' contacts.
+pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::Result<SimArm> {
     let servos: Vec<SimServoConfig> = cfg
         .joints
         .iter()
@@ -186,9 +196,25 @@ pub fn spawn(cfg: &Config, link_path: &Path, imu: Option<LogSender>) -> anyhow::
         cfg.sim.mount_wn,
         cfg.sim.mount_zeta,
         mount_joint.rest,
-        imu.map(|s| (s, mount_ix)),
+        log.clone().map(|s| (s, mount_ix)),
     )?;
-    let loads: Vec<(u8, Box<dyn HornLoad>)> = vec![(mount_joint.id, Box::new(mount))];
+    let pose = drums::Pose::at_rest(cfg);
+    let mut mount = Some(mount);
+    let mut loads: Vec<(u8, Box<dyn HornLoad>)> = Vec::with_capacity(cfg.joints.len());
+    for (i, j) in cfg.joints.iter().enumerate() {
+        let heads = cfg
+            .sim
+            .drum_heads
+            .then(|| drums::DrumHeads::for_joint(cfg, i, pose.clone(), log.clone()))
+            .flatten();
+        // The mount's joint carries the mount (a striking joint on a mount is not simulated).
+        let load: Box<dyn HornLoad> = match (mount.take_if(|_| i == mount_ix), heads) {
+            (Some(m), _) => Box::new(m),
+            (None, Some(h)) => Box::new(h),
+            (None, None) => Box::new(dynamixel::sim::NoLoad),
+        };
+        loads.push((j.id, Box::new(drums::Probed::new(pose.clone(), i, load))));
+    }
     let pty = PtySim::spawn(link_path, servos, cfg.bus.baud, loads)?;
     Ok(SimArm { pty, link })
 }

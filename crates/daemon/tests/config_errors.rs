@@ -30,7 +30,7 @@ max_velocity = 6.0
 [[note]]
 note = 38
 pose = { shoulder = 0.35 }
-strike = { joint = "stick", down = 0.6, hold_ms = 40 }
+strike = { joint = "stick", contact = 0.5, down = 0.6, hold_ms = 40 }
 "#;
 
 /// `BASE` with the first line containing `from` replaced by `to`.
@@ -51,6 +51,43 @@ fn refused(text: &str, line: usize, col: usize, fragments: &[&str]) -> ConfigErr
         assert!(rendered.contains(f), "message lacks {f:?}: {rendered}");
     }
     e
+}
+
+/// The head lies between the striking joint's rest and the strike's end, and a joint's lag is a
+/// few tens of ms, never negative.
+#[test]
+fn contact_angles_and_lags_are_checked() {
+    let between = "is not between joint stick's rest (0 rad) and strike.down (0.6 rad)";
+    for contact in ["0.6", "0.7", "-0.1", "0"] {
+        refused(
+            &edit("contact = 0.5", &format!("contact = {contact}")),
+            24,
+            39,
+            &[&format!("note 38: strike.contact = {contact} rad"), between],
+        );
+    }
+    refused(
+        &edit("contact = 0.5", "contact = 0.9"),
+        24,
+        39,
+        &["strike.contact = 0.9 rad is outside joint stick's limits"],
+    );
+    // Required: a strike is timed to it.
+    let e = Config::parse(&edit("contact = 0.5, ", ""), "arm.toml").unwrap_err();
+    assert!(e.to_string().contains("missing field `contact`"), "{e}");
+    let stick = "name = \"stick\"";
+    let lagged = |lag: &str| edit(stick, &format!("{stick}\nlag_ms = {lag}"));
+    let cfg = Config::parse(&lagged("29.5"), "arm.toml").unwrap();
+    assert_eq!(cfg.joints[1].lag_ms, 29.5);
+    assert_eq!(cfg.joints[0].lag_ms, 0.0, "default");
+    for lag in ["-1", "250"] {
+        refused(
+            &lagged(lag),
+            17,
+            10,
+            &[&format!("joint stick: lag_ms = {lag} ms is out of range: allowed [0, 200] ms")],
+        );
+    }
 }
 
 #[test]
@@ -165,7 +202,7 @@ fn reversed_limits_and_rest_outside_them_are_refused() {
     refused(
         &edit("down = 0.6", "down = 0.9"),
         24,
-        36,
+        51,
         &["strike.down = 0.9 rad", "[-0.8, 0.8]"],
     );
 }
@@ -212,7 +249,7 @@ fn out_of_range_values_name_the_range() {
     refused(
         &edit("hold_ms = 40", "hold_ms = 0"),
         24,
-        51,
+        66,
         &["hold_ms = 0 ms", "1..=2000"],
     );
     refused(

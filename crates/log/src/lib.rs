@@ -24,12 +24,12 @@ pub mod topic;
 pub mod writer;
 
 pub use msg::{
-    CommandMsg, ConfigMsg, EventMsg, LinkMsg, LogLevel, LogMessage, LogMsg, LogTime, OscInMsg,
-    StateMsg, StatsMsg, MESSAGE_ENCODING, SCHEMA_ENCODING,
+    CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogLevel, LogMessage, LogMsg, LogTime,
+    OscInMsg, StateMsg, StatsMsg, MESSAGE_ENCODING, SCHEMA_ENCODING,
 };
 pub use recover::{recover_dir, recover_file, Outcome, RecoverError, Recovered};
 pub use topic::{
     command_topic, link_topic, parse_joint_topic, state_topic, JointStream, CONFIG_TOPIC,
-    EVENTS_TOPIC, LOG_TOPIC, OSC_IN_TOPIC, STATS_TOPIC,
+    EVENTS_TOPIC, LOG_TOPIC, OSC_IN_TOPIC, SIM_CONTACT_TOPIC, STATS_TOPIC,
 };
 pub use writer::{LogWriter, WriteError};

@@ -85,6 +85,25 @@ impl LogMessage for LinkMsg {
     const SCHEMA_NAME: &'static str = "thirdarm.Link";
 }
 
+/// `/sim/contact`: a simulated stick met a drum's head (logged at the simulated instant of
+/// contact).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ContactMsg {
+    /// The striking joint's name.
+    pub joint: String,
+    /// The drum: the first note of the map whose pose and strike this head is under.
+    pub note: u8,
+    /// The head's contact angle (rad).
+    pub angle: f64,
+    /// How fast the stick hit the head (rad/s, towards it).
+    pub speed: f64,
+}
+
+impl LogMessage for ContactMsg {
+    const SCHEMA_NAME: &'static str = "thirdarm.SimContact";
+}
+
 /// `/stats`, once a second: counters since start and the last second's tick jitter.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -183,11 +202,12 @@ pub enum EventMsg {
         /// When it is due (s since the Unix epoch).
         due: f64,
     },
-    /// A note was played.
+    /// A note was played: its stick met the drum's head (the measured position reached the
+    /// strike's contact angle).
     NotePlayed {
         /// MIDI note number.
         note: i32,
-        /// How late it was played (s; negative = early).
+        /// How late the stick met the head (s; negative = early).
         lateness: f64,
     },
     /// A fault (servo hardware error, limit, bus failure).
@@ -432,6 +452,12 @@ mod tests {
                 hardware_error: 0x24,
             }),
             case(LinkMsg { angle: 0.01 }),
+            case(ContactMsg {
+                joint: "stick".into(),
+                note: 38,
+                angle: 0.5,
+                speed: 5.9,
+            }),
             case(StatsMsg {
                 ticks: 1000,
                 overruns: 1,
@@ -620,6 +646,7 @@ mod tests {
                 ],
             ),
             ("thirdarm.Link", &["angle"]),
+            ("thirdarm.SimContact", &["angle", "joint", "note", "speed"]),
             (
                 "thirdarm.Stats",
                 &[

@@ -11,6 +11,9 @@ pub const EVENTS_TOPIC: &str = "/events";
 pub const STATS_TOPIC: &str = "/stats";
 /// Topic of log lines ([`LogMsg`](crate::LogMsg), `foxglove.Log`).
 pub const LOG_TOPIC: &str = "/log";
+/// Topic of the simulated drum heads' contacts ([`ContactMsg`](crate::ContactMsg)): the truth a
+/// `run --sim` log holds for checking when the stick met the drum. Empty on hardware.
+pub const SIM_CONTACT_TOPIC: &str = "/sim/contact";
 
 /// Which per-joint stream a topic carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

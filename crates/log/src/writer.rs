@@ -7,12 +7,12 @@ use std::io::{Seek, Write};
 use mcap::records::MessageHeader;
 
 use crate::msg::{
-    CommandMsg, ConfigMsg, EventMsg, LinkMsg, LogMessage, LogMsg, OscInMsg, StateMsg, StatsMsg,
-    MESSAGE_ENCODING, SCHEMA_ENCODING,
+    CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogMessage, LogMsg, OscInMsg, StateMsg,
+    StatsMsg, MESSAGE_ENCODING, SCHEMA_ENCODING,
 };
 use crate::topic::{
     parse_joint_topic, JointStream, CONFIG_TOPIC, EVENTS_TOPIC, LOG_TOPIC, OSC_IN_TOPIC,
-    STATS_TOPIC,
+    SIM_CONTACT_TOPIC, STATS_TOPIC,
 };
 
 /// Why a message could not be written.
@@ -42,7 +42,7 @@ struct JointChannels {
 
 /// An MCAP log being written, with the channels of every joint and every global topic
 /// registered: joints first, in the order given, then `/osc/in`, `/events`, `/stats`, `/log`,
-/// `/config`. Joints are addressed by their index in that order.
+/// `/config`, `/sim/contact`. Joints are addressed by their index in that order.
 ///
 /// Every message carries a sequence number counted over the whole file, from 1.
 pub struct LogWriter<W: Write + Seek> {
@@ -55,6 +55,7 @@ pub struct LogWriter<W: Write + Seek> {
     stats: u16,
     log: u16,
     config: u16,
+    sim_contact: u16,
     sequence: u32,
     /// The JSON of the message being written, reused so that writing does not allocate.
     buf: Vec<u8>,
@@ -90,6 +91,7 @@ impl<W: Write + Seek> LogWriter<W> {
         let stats = SchemaRecord::of::<StatsMsg>().channel(&mut mcap, STATS_TOPIC)?;
         let log = SchemaRecord::of::<LogMsg>().channel(&mut mcap, LOG_TOPIC)?;
         let config = SchemaRecord::of::<ConfigMsg>().channel(&mut mcap, CONFIG_TOPIC)?;
+        let sim_contact = SchemaRecord::of::<ContactMsg>().channel(&mut mcap, SIM_CONTACT_TOPIC)?;
         Ok(LogWriter {
             mcap,
             names: joints.iter().map(|j| j.as_ref().to_owned()).collect(),
@@ -99,6 +101,7 @@ impl<W: Write + Seek> LogWriter<W> {
             stats,
             log,
             config,
+            sim_contact,
             sequence: 0,
             buf: Vec::with_capacity(512),
         })
@@ -163,6 +166,7 @@ impl<W: Write + Seek> LogWriter<W> {
             STATS_TOPIC => Some(self.stats),
             LOG_TOPIC => Some(self.log),
             CONFIG_TOPIC => Some(self.config),
+            SIM_CONTACT_TOPIC => Some(self.sim_contact),
             _ => None,
         }
     }
@@ -216,6 +220,11 @@ impl<W: Write + Seek> LogWriter<W> {
     /// `/config` at `t_ns`.
     pub fn config(&mut self, t_ns: u64, msg: &ConfigMsg) -> Result<(), WriteError> {
         self.write(self.config, t_ns, t_ns, msg)
+    }
+
+    /// A simulated drum contact at its simulated instant, Unix ns (`/sim/contact`).
+    pub fn sim_contact(&mut self, t_ns: u64, msg: &ContactMsg) -> Result<(), WriteError> {
+        self.write(self.sim_contact, t_ns, t_ns, msg)
     }
 
     /// Close the open chunk and hand it to `W`: a crash after this loses nothing before it (once
@@ -366,14 +375,15 @@ mod tests {
                     (STATS_TOPIC, StatsMsg::SCHEMA_NAME),
                     (LOG_TOPIC, LogMsg::SCHEMA_NAME),
                     (CONFIG_TOPIC, ConfigMsg::SCHEMA_NAME),
+                    (SIM_CONTACT_TOPIC, ContactMsg::SCHEMA_NAME),
                 ]
                 .map(|(t, n)| (t.to_string(), n.to_string())),
             )
             .collect();
         expected.sort();
         assert_eq!(topics, expected);
-        // Three joint schemas shared by both joints, five global ones.
-        assert_eq!(summary.schemas.len(), 8);
+        // Three joint schemas shared by both joints, six global ones.
+        assert_eq!(summary.schemas.len(), 9);
 
         let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
             .unwrap()

@@ -150,8 +150,8 @@ fn a_crashed_log_is_rewritten_complete_with_every_message_of_its_closed_chunks()
     }
     // The channels of the original file, every one, with their schemas.
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-    assert_eq!(summary.channels.len(), 2 * 3 + 5);
-    assert_eq!(summary.schemas.len(), 8);
+    assert_eq!(summary.channels.len(), 2 * 3 + 6);
+    assert_eq!(summary.schemas.len(), 9);
 
     // Recovering again leaves it alone.
     assert_eq!(recover_file(&path).unwrap(), Outcome::Complete);

@@ -219,6 +219,11 @@ pub struct Joint {
     pub max_velocity: f64,
     /// Rest pose (rad, within the limits); default 0.
     pub rest: f64,
+    /// Tracking lag (ms, [0, MAX_LAG_MS]): how long after its command the servo's measured
+    /// position passes an angle, fitted by `thirdarm ident fit`; default 0. Notes start their
+    /// pose and strike this much earlier, so that the stick, not its command, meets the drum
+    /// on time.
+    pub lag_ms: f64,
     /// The command shaper; `None` = this joint is never shaped.
     pub shaper: Option<ShaperConfig>,
 }
@@ -227,6 +232,11 @@ impl Joint {
     /// Whether `angle` is within the joint's hard limits.
     pub fn contains(&self, angle: f64) -> bool {
         angle >= self.min && angle <= self.max
+    }
+
+    /// [`Self::lag_ms`] in seconds.
+    pub fn lag_s(&self) -> f64 {
+        self.lag_ms * 1e-3
     }
 }
 
@@ -260,12 +270,17 @@ pub struct Note {
     pub strike: Option<Strike>,
 }
 
-/// A strike: a joint goes down to an angle, holds, and comes back.
+/// A strike: a joint goes down towards an angle beyond the drum's head, meets the head, holds,
+/// and comes back.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Strike {
     /// The striking joint.
     pub joint: JointIndex,
-    /// Angle at impact (rad, within the joint's limits).
+    /// Where the stick meets the head (rad): strictly between the joint's rest and `down`. The
+    /// strike is timed to it: a note's time is when the measured position reaches it.
+    pub contact: f64,
+    /// Where the command goes (rad, within the joint's limits): beyond `contact`, so that the
+    /// stick is still moving when it meets the head and presses on it while held.
     pub down: f64,
     /// Time held down before returning (ms, 1..=2000); default 40.
     pub hold_ms: u32,
@@ -281,6 +296,10 @@ pub struct SimConfig {
     pub mount_zeta: f64,
     /// The joint on the mount; default `shoulder` if there is one, else the first joint.
     pub mount_joint: JointIndex,
+    /// Drum heads under the striking joints: each note's strike meets a stiff, damped head at
+    /// its `contact` angle when the arm is at the note's pose, and every contact's true time is
+    /// logged on `/sim/contact`; default true.
+    pub drum_heads: bool,
 }
 
 /// `[safety]`.

@@ -77,6 +77,7 @@ pub(super) struct RawJoint {
     pub max: S<f64>,
     pub max_velocity: S<f64>,
     pub rest: Option<S<f64>>,
+    pub lag_ms: Option<S<f64>>,
     pub shaper: Option<S<RawShaper>>,
 }
 
@@ -107,6 +108,7 @@ pub(super) struct RawNote {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawStrike {
     pub joint: S<String>,
+    pub contact: S<f64>,
     pub down: S<f64>,
     pub hold_ms: Option<S<i64>>,
 }
@@ -118,6 +120,7 @@ pub(super) struct RawSim {
     pub mount_wn: Option<S<f64>>,
     pub mount_zeta: Option<S<f64>>,
     pub mount_joint: Option<S<String>>,
+    pub drum_heads: Option<S<bool>>,
 }
 
 /// `[safety]`.

@@ -32,6 +32,9 @@ const RESERVED_NAMES: [&str; 7] = [
 ];
 /// Fastest a joint may be asked to ramp: the MX-64(2.0)'s velocity limit, 435 x 0.229 rpm (rad/s).
 const MAX_JOINT_VELOCITY: f64 = 10.4;
+/// Longest tracking lag a joint may declare (ms): a servo that follows its command later than this
+/// is mistuned, not slow, and a note would have to start a fifth of a second early.
+const MAX_LAG_MS: f64 = 200.0;
 
 type Result<T> = std::result::Result<T, ConfigError>;
 
@@ -455,6 +458,13 @@ impl Ctx<'_> {
                 format!("joint {name}: rest = {rest} rad is outside the joint's limits [{min}, {max}] rad"),
             ));
         };
+        let lag_ms = self.num(
+            &key("lag_ms"),
+            or_default(&r.lag_ms, 0.0, &rj.span()),
+            0.0,
+            MAX_LAG_MS,
+            " ms",
+        )?;
         let shaper = r
             .shaper
             .as_ref()
@@ -467,6 +477,7 @@ impl Ctx<'_> {
             max,
             max_velocity,
             rest,
+            lag_ms,
             shaper,
         })
     }
@@ -575,11 +586,18 @@ impl Ctx<'_> {
                     let st = s.get_ref();
                     let joint =
                         self.joint_ref(&format!("note {note}: strike"), &st.joint, joints)?;
-                    let down = self.angle(
-                        &format!("note {note}: strike.down"),
-                        &st.down,
-                        &joints[joint.get()],
-                    )?;
+                    let j = &joints[joint.get()];
+                    let down = self.angle(&format!("note {note}: strike.down"), &st.down, j)?;
+                    let contact =
+                        self.angle(&format!("note {note}: strike.contact"), &st.contact, j)?;
+                    // From rest towards down, the head comes first: strictly between the two.
+                    let (to_contact, to_down) = (contact - j.rest, down - j.rest);
+                    if to_contact * to_down <= 0.0 || to_contact.abs() >= to_down.abs() {
+                        return Err(self.err(
+                            st.contact.span(),
+                            format!("note {note}: strike.contact = {contact} rad is not between joint {}'s rest ({} rad) and strike.down ({down} rad): the stick meets the head on its way down, so the command goes beyond it", j.name, j.rest),
+                        ));
+                    }
                     let hold_ms = self.int(
                         &format!("note {note}: strike.hold_ms"),
                         or_default(&st.hold_ms, 40, &s.span()),
@@ -588,6 +606,7 @@ impl Ctx<'_> {
                     )?;
                     Some(Strike {
                         joint,
+                        contact,
                         down,
                         hold_ms,
                     })
@@ -630,10 +649,12 @@ impl Ctx<'_> {
                     .unwrap_or(0),
             ),
         };
+        let (drum_heads, _) = or_default(&s.and_then(|s| s.drum_heads.clone()), true, &t);
         Ok(SimConfig {
             mount_wn,
             mount_zeta: z,
             mount_joint,
+            drum_heads,
         })
     }
 

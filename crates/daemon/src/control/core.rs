@@ -4,9 +4,11 @@
 //!
 //! Per joint: a constant-velocity [`Ramp`] makes the unshaped reference, a [`StreamingShaper`]
 //! shapes it (live enable and redesign without a jump), and the result is clamped to the joint's
-//! hard limits intersected with the servo's own. Notes are scheduled so that the strike *lands* at
-//! the note's due time: each move starts early by its predicted duration (ramp plus the shaper's
-//! delay); a note that cannot make it starts at once and is reported with its lateness.
+//! hard limits intersected with the servo's own. Notes are scheduled so that the stick *meets the
+//! drum* at the note's due time: each move starts early by its predicted duration (ramp to the
+//! pose, or to the strike's contact angle, plus the shaper's delay and the joint's tracking lag);
+//! a note that cannot make it starts at once. A note is played when the measured position reaches
+//! the contact angle ([`super::contact`]), and reported with its lateness there.
 //!
 //! The core is the one owner of the state commands act on: it holds every timetagged command
 //! until due (its [`Schedule`], on core time, converted from Unix time with the one
@@ -16,6 +18,7 @@
 
 use shaper::{Impulses, Split, StreamingShaper};
 
+use super::contact::{Awaited, Contacts, Sample};
 use super::event::{Fault, JointIx, RtEvent};
 use super::ramp::Ramp;
 use super::schedule::{Action, ClockOffset, Landing, Schedule};
@@ -61,6 +64,8 @@ struct JointCore {
     max: f64,
     max_velocity: f64,
     rest: f64,
+    /// How long after its command the measured position follows, s.
+    lag_s: f64,
     /// The velocity tolerance a type-only redesign is designed with.
     vtol: f64,
     /// The design asked for last (the one events report and move-time predictions use). Its wn
@@ -75,14 +80,15 @@ struct JointCore {
 }
 
 impl JointCore {
-    /// Predicted time from a move's start until the shaped command arrives at `to`.
+    /// Predicted time from a move's start until the servo's measured position arrives at `to`:
+    /// the ramp, the shaper's delay and the joint's tracking lag.
     fn move_time(&self, to: f64, velocity: f64) -> f64 {
         let shaping = if self.shaper.is_enabled() {
             self.shaper.delay()
         } else {
             0.0
         };
-        Ramp::duration(self.ramp.target(), to, velocity) + shaping
+        Ramp::duration(self.ramp.target(), to, velocity) + shaping + self.lag_s
     }
 
     /// Record what a change did: one the shaper applies becomes active on the first tick with
@@ -105,6 +111,8 @@ pub struct ControlCore {
     joints: Vec<JointCore>,
     notes: Vec<config::Note>,
     schedule: Schedule,
+    /// The strikes on their way to the head, met from the state readings.
+    contacts: Contacts,
     clock: ClockOffset,
     /// Timetagged commands released so far (run when due, or dropped by a stop).
     released: u64,
@@ -149,6 +157,7 @@ impl ControlCore {
                 max: j.max,
                 max_velocity: j.max_velocity,
                 rest: j.rest,
+                lag_s: j.lag_s(),
                 vtol: j.shaper.map_or(shaper::DEFAULT_VTOL, |s| s.vtol),
                 design,
                 active: design,
@@ -165,6 +174,7 @@ impl ControlCore {
             joints,
             notes: cfg.notes.clone(),
             schedule: Schedule::new(),
+            contacts: Contacts::new(cfg.joints.len()),
             clock,
             released: 0,
         })
@@ -237,6 +247,30 @@ impl ControlCore {
             };
         }
         self.schedule.clear();
+        self.contacts.clear();
+    }
+
+    /// A state reading of `joint` at core time `t_ns`: plays the note whose stick it shows on
+    /// the drum's head (`/arm/note/played` with the lateness at contact).
+    pub fn observe(
+        &mut self,
+        joint: usize,
+        t_ns: u64,
+        position: f64,
+        velocity: f64,
+        emit: &mut dyn FnMut(RtEvent),
+    ) {
+        let sample = Sample {
+            t_ns,
+            position,
+            velocity,
+        };
+        if let Some(met) = self.contacts.observe(joint as JointIx, sample) {
+            emit(RtEvent::NotePlayed {
+                note: self.notes[usize::from(met.note)].note,
+                lateness_s: met.lateness_s,
+            });
+        }
     }
 
     /// Move `joint` to `angle` at `velocity` (default: the joint's max velocity). Angles and
@@ -268,12 +302,14 @@ impl ControlCore {
             j.ramp.hold();
         }
         self.schedule.clear();
+        self.contacts.clear();
         self.released += self.schedule.drop_held() as u64;
     }
 
     /// Move every joint to its rest pose and drop pending notes (`/arm/home`, shutdown).
     pub fn home(&mut self, emit: &mut dyn FnMut(RtEvent)) {
         self.schedule.clear();
+        self.contacts.clear();
         for i in 0..self.joints.len() {
             let rest = self.joints[i].rest;
             self.move_to(i, rest, None, emit);
@@ -388,7 +424,7 @@ impl ControlCore {
             .fold(0.0, f64::max);
         let strike_lead = m.strike.map_or(0.0, |s| {
             let jc = &self.joints[s.joint.get()];
-            jc.move_time(s.down, jc.max_velocity)
+            jc.move_time(s.contact, jc.max_velocity)
         });
         // Start late by as much as the note cannot make it; the strike lands that much late.
         let lead = s_to_ns(pose_lead.max(strike_lead)).saturating_sub(s_to_ns(self.dt));
@@ -508,16 +544,13 @@ impl ControlCore {
                 j.active = j.design;
             }
         }
-        // A strike lands when the shaped command of its joint arrives at the down angle.
+        // The hold begins when the shaped command of its joint arrives at the down angle (the
+        // note itself is played when the stick meets the head: see `observe`).
         while let Some(l) = {
             let joints = &self.joints;
             self.schedule
                 .take_landed(|l| joints[usize::from(l.joint)].out.shaped == l.down)
         } {
-            emit(RtEvent::NotePlayed {
-                note: self.notes[usize::from(l.note)].note,
-                lateness_s: (now_ns as f64 - l.due_ns as f64) * 1e-9,
-            });
             // Lift again after the hold; with the schedule full, lift at once rather than never.
             if !self.schedule.push(Action::StrikeUp {
                 at_ns: now_ns + l.hold_ns,
@@ -551,14 +584,19 @@ impl ControlCore {
                 let up = self.joints[usize::from(joint)].ramp.target();
                 self.move_to(usize::from(joint), strike.down, None, emit);
                 let landing = Landing {
-                    note,
-                    due_ns,
                     hold_ns: u64::from(strike.hold_ms) * 1_000_000,
                     joint,
                     down: self.joints[usize::from(joint)].ramp.target(),
                     up,
                 };
-                if !self.schedule.expect_landing(landing) {
+                let awaited = Awaited {
+                    note,
+                    joint,
+                    due_ns,
+                    contact: strike.contact,
+                    direction: (strike.down - up).signum(),
+                };
+                if !(self.schedule.expect_landing(landing) && self.contacts.expect(awaited)) {
                     emit(RtEvent::Fault {
                         joint: Some(joint),
                         fault: Fault::NoteQueueFull(self.notes[usize::from(note)].note),
@@ -566,9 +604,28 @@ impl ControlCore {
                 }
             }
             Action::StrikeUp { joint, up, .. } => {
+                if let Some(m) = self.contacts.lifted(joint) {
+                    emit(RtEvent::Fault {
+                        joint: Some(joint),
+                        fault: Fault::NoContact {
+                            note: self.notes[usize::from(m.note)].note,
+                            contact_mrad: mrad(m.contact),
+                            reached_mrad: mrad(m.reached),
+                        },
+                    });
+                }
                 self.move_to(joint as usize, up, None, emit);
             }
         }
+    }
+}
+
+/// An angle in whole milliradians, for a fault (which stays `Eq`); NaN (never measured) as 0.
+fn mrad(angle: f64) -> i32 {
+    if angle.is_finite() {
+        (angle * 1e3).round() as i32
+    } else {
+        0
     }
 }
 
@@ -735,9 +792,74 @@ mod tests {
         assert_eq!(outs.last().unwrap().shaped, 1.45);
     }
 
+    /// The built-in config with the stick's tracking lag set to `lag_ms`.
+    fn core_with_stick_lag(lag_ms: f64) -> (ControlCore, Config) {
+        let text = config::BUILTIN_SIM_TOML.replacen(
+            "name = \"stick\"",
+            &format!("name = \"stick\"\nlag_ms = {lag_ms}"),
+            1,
+        );
+        let cfg = Config::parse(&text, "test").unwrap();
+        assert_eq!(cfg.joint(cfg.joint_index("stick").unwrap()).lag_ms, lag_ms);
+        let mut c = ControlCore::new(&cfg, ClockOffset::between(UNIX0, 0)).unwrap();
+        c.reset_to(&[0.0; 4]);
+        (c, cfg)
+    }
+
+    /// The stick's servo: its position follows the shaped command `delay` ticks late and a drum
+    /// head stops it at `head` (rad, striking upwards); read every 5 ms like `loop.state_hz`
+    /// 200, with the velocity over the last reading.
+    struct StickServo {
+        history: std::collections::VecDeque<f64>,
+        delay: usize,
+        head: f64,
+        last: Option<(u64, f64)>,
+    }
+
+    impl StickServo {
+        fn new(delay: usize, head: f64) -> Self {
+            StickServo {
+                history: std::collections::VecDeque::new(),
+                delay,
+                head,
+                last: None,
+            }
+        }
+
+        /// Tick `k`: take the command, and on a reading tick tell the core what is measured.
+        fn tick(&mut self, c: &mut ControlCore, stick: usize, k: u64, ev: &mut Vec<RtEvent>) {
+            self.history.push_back(c.output(stick).shaped);
+            if self.history.len() > self.delay + 1 {
+                self.history.pop_front();
+            }
+            if k % 5 != 0 {
+                return;
+            }
+            let p = self.history[0].min(self.head);
+            let t = k * MS;
+            let v = self
+                .last
+                .map_or(0.0, |(t0, p0)| (p - p0) / ((t - t0) as f64 * 1e-9));
+            self.last = Some((t, p));
+            c.observe(stick, t, p, v, &mut |e| ev.push(e));
+        }
+    }
+
+    fn played(ev: &[RtEvent]) -> Vec<(u8, f64)> {
+        ev.iter()
+            .filter_map(|e| match e {
+                RtEvent::NotePlayed { note, lateness_s } => Some((*note, *lateness_s)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// A timetagged snare: the stick's servo follows 30 ms late and meets the head at the
+    /// note's contact angle (0.5 rad) on the due tick, because the strike started early by its
+    /// ramp to the contact angle plus the joint's lag; the note is played there.
     #[test]
-    fn a_timed_note_lands_its_strike_on_the_due_tick() {
-        let (mut c, cfg) = core();
+    fn a_timed_note_meets_the_head_at_its_due_time() {
+        let (mut c, cfg) = core_with_stick_lag(30.0);
         let mut ev = Vec::new();
         // Through `apply`, with the note's timetag in Unix time: due 2 s into core time.
         c.apply(
@@ -747,22 +869,23 @@ mod tests {
             &mut |e| ev.push(e),
         );
         let stick = cfg.joint_index("stick").unwrap().get();
-        let mut landed = None;
+        let mut servo = StickServo::new(30, 0.5);
+        let mut command_at_contact = None;
         for k in 0..3000u64 {
             c.tick(k * MS, &mut |e| ev.push(e));
-            if landed.is_none() && c.output(stick).shaped == 0.6 {
-                landed = Some(k);
+            if command_at_contact.is_none() && c.output(stick).shaped >= 0.5 {
+                command_at_contact = Some(k);
             }
+            servo.tick(&mut c, stick, k, &mut ev);
         }
-        assert_eq!(landed, Some(2000));
-        let played: Vec<_> = ev
-            .iter()
-            .filter_map(|e| match e {
-                RtEvent::NotePlayed { note, lateness_s } => Some((*note, *lateness_s)),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(played, vec![(38, 0.0)]);
+        // The command gets there the lag before the due time; the servo on time.
+        let k = command_at_contact.unwrap();
+        // 0.5 rad at 6 rad/s is 83.3 ms of ramp: within a tick of 1970 ms.
+        assert!((1970..=1971).contains(&k), "command at the head at {k} ms");
+        let played = played(&ev);
+        assert_eq!(played.len(), 1, "{played:?}");
+        assert_eq!(played[0].0, 38);
+        assert!(played[0].1.abs() <= 1e-3, "lateness {} s", played[0].1);
         // The schedule is logged in Unix time, like the timetag it came with.
         assert!(ev.contains(&RtEvent::NoteScheduled {
             note: 38,
@@ -772,6 +895,25 @@ mod tests {
         // The pose arrived by then too (shoulder 0.35 rad, shaped), and the stick came back up.
         assert_eq!(c.output(0).shaped, 0.35);
         assert_eq!(c.output(stick).shaped, 0.0);
+        assert!(!ev.iter().any(|e| matches!(e, RtEvent::Fault { .. })), "{ev:?}");
+    }
+
+    /// Without the lag in the config the same servo meets the head 30 ms late, and the note is
+    /// reported that late: the lateness is measured at the head, not at the command.
+    #[test]
+    fn lateness_is_measured_where_the_stick_meets_the_head() {
+        let (mut c, cfg) = core_with_stick_lag(0.0);
+        let mut ev = Vec::new();
+        c.note(note(&cfg, 38), Some(2000 * MS), 0, &mut |e| ev.push(e));
+        let stick = cfg.joint_index("stick").unwrap().get();
+        let mut servo = StickServo::new(30, 0.5);
+        for k in 0..3000u64 {
+            c.tick(k * MS, &mut |e| ev.push(e));
+            servo.tick(&mut c, stick, k, &mut ev);
+        }
+        let played = played(&ev);
+        assert_eq!(played.len(), 1, "{played:?}");
+        assert!((played[0].1 - 0.030).abs() <= 1e-3, "{played:?}");
     }
 
     #[test]
@@ -780,18 +922,48 @@ mod tests {
         let mut ev = Vec::new();
         // Due in 100 ms, but the shaped shoulder pose needs ~0.76 s.
         c.note(note(&cfg, 38), Some(100 * MS), 0, &mut |e| ev.push(e));
+        let stick = cfg.joint_index("stick").unwrap().get();
+        let mut servo = StickServo::new(0, 0.5);
         for k in 0..2000u64 {
             c.tick(k * MS, &mut |e| ev.push(e));
+            servo.tick(&mut c, stick, k, &mut ev);
         }
-        let lateness = ev
-            .iter()
-            .find_map(|e| match e {
-                RtEvent::NotePlayed { lateness_s, .. } => Some(*lateness_s),
-                _ => None,
-            })
-            .unwrap();
+        let played = played(&ev);
+        assert_eq!(played.len(), 1, "{played:?}");
         // Pose lead: 0.35 rad at 3.45 rad/s + 0.6564 s of ZVD = 0.758 s; due at 0.1 s.
-        assert!((lateness - 0.658).abs() < 0.003, "{lateness}");
+        assert!((played[0].1 - 0.658).abs() < 0.003, "{played:?}");
+    }
+
+    /// A head higher than the config says (the stick stops at 0.43 rad, short of the contact
+    /// angle 0.5): no note is played, and the fault says how far the stick got.
+    #[test]
+    fn a_strike_that_never_meets_the_head_is_a_fault_not_a_note() {
+        let (mut c, cfg) = core();
+        let mut ev = Vec::new();
+        c.note(note(&cfg, 38), Some(1000 * MS), 0, &mut |e| ev.push(e));
+        let stick = cfg.joint_index("stick").unwrap().get();
+        let mut servo = StickServo::new(0, 0.43);
+        for k in 0..2000u64 {
+            c.tick(k * MS, &mut |e| ev.push(e));
+            servo.tick(&mut c, stick, k, &mut ev);
+        }
+        assert_eq!(played(&ev), vec![]);
+        let fault = ev.iter().find_map(|e| match e {
+            RtEvent::Fault { joint, fault } => Some((*joint, *fault)),
+            _ => None,
+        });
+        assert_eq!(
+            fault,
+            Some((
+                Some(stick as JointIx),
+                Fault::NoContact {
+                    note: 38,
+                    contact_mrad: 500,
+                    reached_mrad: 430
+                }
+            ))
+        );
+        assert_eq!(c.output(stick).shaped, 0.0, "lifted all the same");
     }
 
     #[test]

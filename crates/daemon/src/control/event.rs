@@ -41,11 +41,11 @@ pub enum RtEvent {
         /// When the strike is due, Unix ns.
         due_unix_ns: u64,
     },
-    /// A note's strike landed.
+    /// A note's stick met the drum's head (its measured position reached the contact angle).
     NotePlayed {
         /// MIDI note.
         note: u8,
-        /// Landing time minus due time, s.
+        /// Contact time minus due time, s.
         lateness_s: f64,
     },
     /// A fault.
@@ -87,6 +87,16 @@ pub enum Fault {
     /// The servo port cannot be opened (not plugged in, no permission); tried again every
     /// [`RETRY_MS`](super::supervisor::RETRY_MS) ms.
     PortUnavailable,
+    /// A strike lifted again without its stick reaching the contact angle (the head is higher
+    /// than configured, or the stick was blocked): the note was not played.
+    NoContact {
+        /// MIDI note.
+        note: u8,
+        /// The configured contact angle, mrad.
+        contact_mrad: i32,
+        /// The farthest the stick got, mrad.
+        reached_mrad: i32,
+    },
     /// Connecting waits for this servo (or, without a joint, for the bus): it is tried again
     /// from the start. Said at once, then at most once a second
     /// ([`SAY_WAITING_MS`](super::supervisor::SAY_WAITING_MS)).
@@ -184,6 +194,16 @@ impl Fault {
                     .into()
             }
             Fault::TimetagQueueFull => "timetagged command dropped: too many waiting".into(),
+            Fault::NoContact {
+                note,
+                contact_mrad,
+                reached_mrad,
+            } => format!(
+                "note {note} not played: the stick lifted at {:.3} rad without reaching the head \
+                 at strike.contact = {:.3} rad; set contact to where the stick meets the drum",
+                f64::from(reached_mrad) * 1e-3,
+                f64::from(contact_mrad) * 1e-3
+            ),
         }
     }
 }

@@ -2,6 +2,7 @@
 //! in), the supervisor that owns the run's phases and fault reactions (pure as well), and the
 //! real-time thread that runs both against the bus.
 
+pub mod contact;
 pub mod core;
 pub mod dxl_link;
 pub mod event;

@@ -78,18 +78,15 @@ impl Action {
     }
 }
 
-/// A strike on its way down, waiting to land.
+/// A strike's command on its way down: once it arrives at the down angle, the stick is held
+/// there, then lifted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Landing {
-    /// Index of the note in the note map.
-    pub note: u8,
-    /// When it should land, ns.
-    pub due_ns: u64,
     /// How long to stay down, ns.
     pub hold_ns: u64,
     /// The striking joint.
     pub joint: u8,
-    /// The impact angle, rad.
+    /// The command's end, beyond the drum's head, rad.
     pub down: f64,
     /// Where the joint returns to, rad.
     pub up: f64,

@@ -573,8 +573,13 @@ impl Supervisor {
             }
             Step::ReadGroup => {
                 let (a, _) = self.group;
+                let t = self.core.clock().to_unix(now);
                 for (k, r) in readings.iter().enumerate() {
                     let i = a + k;
+                    if let Ok(r) = r {
+                        let mut emit = self.out.events_at(t);
+                        self.core.observe(i, now, r.position, r.velocity, &mut emit);
+                    }
                     match *r {
                         Ok(r) if r.alert => {
                             self.positions[i] = r.position;

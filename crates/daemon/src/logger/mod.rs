@@ -23,7 +23,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use thirdarm_log::{
-    EventMsg, LinkMsg, LogMsg, LogWriter, OscInMsg, Outcome, RecoverError, WriteError,
+    ContactMsg, EventMsg, LinkMsg, LogMsg, LogWriter, OscInMsg, Outcome, RecoverError, WriteError,
 };
 
 use crate::control::event::{BusState, RtEvent};
@@ -85,6 +85,13 @@ pub enum Record {
         t_ns: u64,
         /// The line.
         msg: LogMsg,
+    },
+    /// A simulated stick met a drum's head (`/sim/contact`).
+    Contact {
+        /// The simulated instant of contact, Unix ns.
+        t_ns: u64,
+        /// The contact.
+        msg: ContactMsg,
     },
 }
 
@@ -501,6 +508,7 @@ impl Worker {
                 self.write(|w| w.link(joint, t_ns, &LinkMsg { angle }))
             }
             Record::Log { t_ns, msg } => self.write(|w| w.log(t_ns, &msg)),
+            Record::Contact { t_ns, msg } => self.write(|w| w.sim_contact(t_ns, &msg)),
         }
     }
 }

@@ -1,0 +1,290 @@
+//! When a strike's stick meets the drum, from the servo's measured positions: the time a note is
+//! played is when the stick reaches its head (the note's `contact` angle), which is what the
+//! drummer hears, not when the command gets there.
+//!
+//! The state reads arrive every few ms (`loop.state_hz`), so the crossing lies between two
+//! readings. Interpolating between them would be wrong at a head: the reading after the contact
+//! shows the stick stopped on the head, not where it would have been. So the crossing is
+//! extrapolated from the last reading *before* it, by its own measured velocity, and bounded by
+//! the two readings' times; without a usable velocity (none, or pointing away) it falls back to
+//! the straight line between the readings. Fixed-size storage: this runs in the control thread.
+
+use super::schedule::LANDINGS;
+
+/// How far short of the contact angle a reading may stop and still count as on the head (rad):
+/// two position ticks of the MX-64(2.0). A head stops the stick within a fraction of a tick of
+/// the contact angle, and the reading is rounded to whole ticks, so it may read a tick short.
+pub const ON_HEAD_RAD: f64 = 2.0 * dynamixel::table::RAD_PER_TICK;
+
+/// One state reading of a joint: when (core ns), where (rad) and how fast (rad/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Core time of the reading, ns.
+    pub t_ns: u64,
+    /// Measured position, rad.
+    pub position: f64,
+    /// Measured velocity, rad/s.
+    pub velocity: f64,
+}
+
+/// A strike on its way to the head.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Awaited {
+    /// Index of the note in the note map.
+    pub note: u8,
+    /// The striking joint.
+    pub joint: u8,
+    /// When the stick should meet the head, core ns.
+    pub due_ns: u64,
+    /// The head's angle, rad.
+    pub contact: f64,
+    /// +1 when the strike goes towards larger angles, -1 otherwise.
+    pub direction: f64,
+}
+
+/// A strike that met its head.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Met {
+    /// Index of the note in the note map.
+    pub note: u8,
+    /// Estimated time of contact, core ns.
+    pub t_ns: u64,
+    /// Contact time minus due time, s.
+    pub lateness_s: f64,
+}
+
+/// A strike that lifted without meeting its head.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Missed {
+    /// Index of the note in the note map.
+    pub note: u8,
+    /// The head's angle, rad.
+    pub contact: f64,
+    /// The farthest the stick got towards it, rad.
+    pub reached: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Watch {
+    awaited: Awaited,
+    /// The farthest measured position towards the head since the strike started.
+    reached: Option<f64>,
+}
+
+/// The strikes waiting to meet their heads, and each joint's last reading.
+#[derive(Debug, Clone)]
+pub struct Contacts {
+    watches: [Option<Watch>; LANDINGS],
+    /// The last reading per joint (index), for the crossing between it and the next.
+    last: Box<[Option<Sample>]>,
+}
+
+impl Contacts {
+    /// For `joints` joints. Allocates here only.
+    pub fn new(joints: usize) -> Self {
+        Contacts {
+            watches: [None; LANDINGS],
+            last: vec![None; joints].into_boxed_slice(),
+        }
+    }
+
+    /// Watch for `awaited`'s contact; it replaces a strike of the same joint still on its way
+    /// (that one was overridden by the new one, whose command now drives the stick). `false`
+    /// when too many are watched.
+    pub fn expect(&mut self, awaited: Awaited) -> bool {
+        let slot = self
+            .watches
+            .iter()
+            .position(|w| w.is_some_and(|w| w.awaited.joint == awaited.joint))
+            .or_else(|| self.watches.iter().position(Option::is_none));
+        match slot {
+            Some(i) => {
+                self.watches[i] = Some(Watch {
+                    awaited,
+                    reached: None,
+                });
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// A new reading of `joint`: the strike it completes, if the stick reached its head
+    /// between the joint's last reading and this one.
+    pub fn observe(&mut self, joint: u8, now: Sample) -> Option<Met> {
+        let prev = self.last.get_mut(usize::from(joint))?.replace(now);
+        let i = self
+            .watches
+            .iter()
+            .position(|w| w.is_some_and(|w| w.awaited.joint == joint))?;
+        let w = self.watches[i].as_mut()?;
+        let a = w.awaited;
+        let along = |p: f64| (p - a.contact) * a.direction;
+        w.reached = Some(w.reached.map_or(now.position, |r| {
+            if along(now.position) > along(r) {
+                now.position
+            } else {
+                r
+            }
+        }));
+        if along(now.position) < -ON_HEAD_RAD {
+            return None;
+        }
+        self.watches[i] = None;
+        let t_ns = match prev {
+            Some(p) if along(p.position) < -ON_HEAD_RAD => crossing(p, now, a.contact),
+            // Already on the head at the first reading since the strike began: the reading is
+            // the best bound there is.
+            _ => now.t_ns,
+        };
+        Some(Met {
+            note: a.note,
+            t_ns,
+            lateness_s: (t_ns as f64 - a.due_ns as f64) * 1e-9,
+        })
+    }
+
+    /// `joint`'s stick lifts again: its strike, if it never met the head.
+    pub fn lifted(&mut self, joint: u8) -> Option<Missed> {
+        let i = self
+            .watches
+            .iter()
+            .position(|w| w.is_some_and(|w| w.awaited.joint == joint))?;
+        let w = self.watches[i].take()?;
+        Some(Missed {
+            note: w.awaited.note,
+            contact: w.awaited.contact,
+            reached: w.reached.unwrap_or(f64::NAN),
+        })
+    }
+
+    /// Forget every strike (a stop, going home); the readings stay.
+    pub fn clear(&mut self) {
+        self.watches = [None; LANDINGS];
+    }
+}
+
+/// When the stick passed `contact` between readings `a` (before it) and `b` (at or after it),
+/// core ns: from `a` at `a`'s own velocity when that moves towards the head, else the straight
+/// line between the two; always within `[a, b]`.
+pub fn crossing(a: Sample, b: Sample, contact: f64) -> u64 {
+    let towards = (contact - a.position).signum();
+    let dt_s = if a.velocity * towards > 0.0 {
+        (contact - a.position) / a.velocity
+    } else if b.position != a.position {
+        (contact - a.position) / (b.position - a.position) * (b.t_ns - a.t_ns) as f64 * 1e-9
+    } else {
+        0.0
+    };
+    let span = b.t_ns.saturating_sub(a.t_ns);
+    a.t_ns + ((dt_s.max(0.0) * 1e9).round() as u64).min(span)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn sample(t_ms: f64, position: f64, velocity: f64) -> Sample {
+        Sample {
+            t_ns: (t_ms * 1e6).round() as u64,
+            position,
+            velocity,
+        }
+    }
+
+    /// A stick at 6 rad/s from 0.44 rad meets a head at 0.5 rad 10 ms later and stops there;
+    /// the next reading, 5 ms after the first, shows it on the head.
+    #[test]
+    fn the_crossing_is_extrapolated_from_the_reading_before_the_head() {
+        let before = sample(100.0, 0.47, 6.0);
+        let on_head = sample(105.0, 0.5002, 0.0);
+        // 0.03 rad at 6 rad/s: 5 ms after the first reading, exactly.
+        assert_eq!(crossing(before, on_head, 0.5), 105 * MS);
+        let before = sample(100.0, 0.485, 6.0);
+        assert_eq!(crossing(before, on_head, 0.5), 102_500_000);
+        // Interpolating instead would have said 104.99 ms for a stick that met the head at
+        // 102.5 ms: the reading on the head is not where a free stick would be.
+    }
+
+    #[test]
+    fn without_a_velocity_towards_the_head_the_line_between_the_readings_is_used() {
+        let a = sample(10.0, 0.2, 0.0);
+        let b = sample(20.0, 0.6, 0.0);
+        assert_eq!(crossing(a, b, 0.5), 17_500_000);
+        // Pointing away (a bounce on the way down): the line as well.
+        assert_eq!(crossing(sample(10.0, 0.2, -1.0), b, 0.5), 17_500_000);
+        // Downwards strikes (towards smaller angles) alike.
+        assert_eq!(
+            crossing(sample(10.0, -0.2, -40.0), sample(20.0, -0.6, 0.0), -0.5),
+            17_500_000
+        );
+    }
+
+    #[test]
+    fn a_too_slow_velocity_is_bounded_by_the_reading_on_the_head() {
+        let a = sample(10.0, 0.4, 0.5);
+        let b = sample(15.0, 0.5, 0.0);
+        assert_eq!(crossing(a, b, 0.5), 15 * MS);
+    }
+
+    fn awaited(joint: u8, due_ms: u64) -> Awaited {
+        Awaited {
+            note: 3,
+            joint,
+            due_ns: due_ms * MS,
+            contact: 0.5,
+            direction: 1.0,
+        }
+    }
+
+    #[test]
+    fn a_strike_is_met_once_at_the_reading_that_reaches_the_head() {
+        let mut c = Contacts::new(4);
+        assert!(c.expect(awaited(3, 104)));
+        assert_eq!(c.observe(3, sample(95.0, 0.41, 6.0)), None);
+        assert_eq!(c.observe(3, sample(100.0, 0.47, 6.0)), None);
+        // Another joint's readings do not touch it.
+        assert_eq!(c.observe(0, sample(100.0, 0.9, 6.0)), None);
+        let met = c.observe(3, sample(105.0, 0.4995, 0.0)).unwrap();
+        assert_eq!(met.note, 3);
+        assert_eq!(met.t_ns, 105 * MS);
+        assert!((met.lateness_s - 1e-3).abs() < 1e-12, "{met:?}");
+        assert_eq!(c.observe(3, sample(110.0, 0.5, 0.0)), None, "once");
+        assert_eq!(c.lifted(3), None);
+    }
+
+    #[test]
+    fn a_strike_that_never_reaches_the_head_is_missed_with_how_far_it_got() {
+        let mut c = Contacts::new(4);
+        assert!(c.expect(awaited(3, 100)));
+        for (t, p) in [(90.0, 0.1), (95.0, 0.3), (100.0, 0.43), (105.0, 0.42)] {
+            assert_eq!(c.observe(3, sample(t, p, 0.0)), None);
+        }
+        let missed = c.lifted(3).unwrap();
+        assert_eq!(
+            (missed.note, missed.contact, missed.reached),
+            (3, 0.5, 0.43)
+        );
+        assert_eq!(c.lifted(3), None);
+    }
+
+    #[test]
+    fn a_new_strike_of_the_same_joint_replaces_the_old_and_capacity_is_bounded() {
+        let mut c = Contacts::new(LANDINGS + 1);
+        assert!(c.expect(awaited(1, 100)));
+        assert!(c.expect(Awaited {
+            note: 7,
+            ..awaited(1, 200)
+        }));
+        c.observe(1, sample(150.0, 0.0, 0.0));
+        assert_eq!(c.observe(1, sample(155.0, 0.6, 0.0)).unwrap().note, 7);
+        for j in 0..LANDINGS as u8 {
+            assert!(c.expect(awaited(j, 100)));
+        }
+        assert!(!c.expect(awaited(LANDINGS as u8, 100)));
+        c.clear();
+        assert!(c.expect(awaited(LANDINGS as u8, 100)));
+    }
+}
