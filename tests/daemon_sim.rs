@@ -31,7 +31,7 @@ fn settle_time(cmd: &[(f64, f64)], t_from: f64, t_stop: f64) -> f64 {
 }
 
 #[test]
-fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() {
+fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_meet_the_drum_on_time() {
     let d = start(|_| {});
     let t0 = unix_ns() as f64 * 1e-9;
 
@@ -69,7 +69,7 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
     );
     std::thread::sleep(Duration::from_millis(1500));
 
-    // 4. A note timetagged 2 s ahead: its strike must land then. (Telemetry fills the reply
+    // 4. A note timetagged 2 s ahead: its stick must meet the drum then. (Telemetry fills the reply
     // socket meanwhile: empty it first.)
     d.drain_replies();
     let due = unix_ns() + 2_000_000_000;
@@ -131,21 +131,25 @@ fn shaped_moves_ring_less_change_live_without_a_jump_and_strikes_land_on_time() 
         "redesign logged: {changes:?}"
     );
 
-    // The strike: the stick's shaped command reaches its down angle at the timetag.
-    let stick = series(&log, "/joint/stick/command", "shaped");
-    let landed = stick
+    // The strike: the stick meets the snare's head at the timetag (the simulator's truth), and
+    // the daemon's estimate of that, from the measured positions, agrees with the truth.
+    let contact = log["/sim/contact"]
         .iter()
-        .find(|(t, y)| *t > due as f64 * 1e-9 - 1.5 && (*y - 0.6).abs() < 1e-9)
-        .expect("the stick went down")
-        .0;
-    let lateness = landed - due as f64 * 1e-9;
-    eprintln!("strike landed {:.2} ms after its timetag", lateness * 1e3);
-    assert!(lateness.abs() <= 0.005, "lateness {lateness} s");
+        .find(|m| m.value["note"] == 38 && m.log_time as f64 > due as f64 - 0.5e9)
+        .expect("the stick met the snare's head");
+    let truth = (contact.log_time as f64 - due as f64) * 1e-9;
     let played = log["/events"]
         .iter()
         .find(|m| m.value["kind"] == "note_played")
         .expect("note_played logged");
-    assert!(played.value["lateness"].as_f64().unwrap().abs() <= 0.005);
+    let estimate = played.value["lateness"].as_f64().unwrap();
+    eprintln!(
+        "the stick met the head {:.2} ms after its timetag; the daemon says {:.2} ms",
+        truth * 1e3,
+        estimate * 1e3
+    );
+    assert!(truth.abs() <= 0.005, "met the head {truth} s late");
+    assert!((estimate - truth).abs() <= 0.002, "{estimate} vs {truth}");
     let not_telemetry: Vec<_> = replies
         .iter()
         .filter(|m| !m.addr.ends_with("/position"))

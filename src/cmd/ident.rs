@@ -1,5 +1,6 @@
 //! `thirdarm ident fit LOG.mcap`: fit the arm's vibration model (wn, zeta) from a recorded log,
-//! with 95 % intervals, and recommend the shaper (the work is done by the `ident` crate).
+//! with 95 % intervals, and recommend the shaper; `thirdarm ident lag LOG.mcap`: every joint's
+//! tracking lag (the work is done by the `ident` crate).
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -22,8 +23,22 @@ pub struct Args {
 #[derive(Debug, clap::Subcommand)]
 enum Command {
     /// Fit wn and zeta with 95 % intervals from a log written by `thirdarm run`, and recommend a
-    /// shaper.
+    /// shaper (and show every joint's tracking lag, as `lag` does).
     Fit(FitArgs),
+    /// Fit every joint's tracking lag (how long after its command the servo's measured position
+    /// passes an angle) from a log of moves or notes, for each `[[joint]]`'s `lag_ms`: the daemon
+    /// starts notes that much earlier so that the stick meets the drum on time.
+    Lag(LagArgs),
+}
+
+/// Arguments of `thirdarm ident lag`.
+#[derive(Debug, clap::Args)]
+struct LagArgs {
+    /// The MCAP log (finished, or cut short by a crash).
+    log: PathBuf,
+    /// Print one JSON array on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `thirdarm ident fit`.
@@ -60,17 +75,63 @@ fn parse_method(s: &str) -> Result<Method, String> {
 pub fn run(args: Args) -> CmdResult {
     match args.command {
         Command::Fit(a) => fit(a),
+        Command::Lag(a) => lag(a),
     }
 }
 
-fn fit(a: FitArgs) -> CmdResult {
-    let shown = a.log.display().to_string();
-    let bytes = std::fs::read(&a.log).map_err(|e| {
+/// Read the log at `path` (with progress on a terminal), only `joint`'s series when given.
+fn read(path: &Path, joint: Option<&str>) -> Result<Recording, CmdError> {
+    let shown = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| {
         CmdError::Invalid(format!(
             "{shown}: cannot read the log ({e}); pass the path of an .mcap file"
         ))
     })?;
-    let rec = read_with_progress(&shown, &bytes, a.joint.as_deref()).map_err(invalid)?;
+    read_with_progress(&shown, &bytes, joint).map_err(invalid)
+}
+
+fn lag(a: LagArgs) -> CmdResult {
+    let rec = read(&a.log, None)?;
+    let lags = ident::lag::fit_all(&rec);
+    if lags.is_empty() {
+        return Err(CmdError::Invalid(format!(
+            "{}: no joint moved by {} rad or more, so no lag can be measured; record moves or notes",
+            a.log.display(),
+            ident::lag::MIN_MOVE
+        )));
+    }
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string(&lags).map_err(|e| CmdError::Failed(e.into()))?
+        );
+    } else {
+        print!("{}", lag_table(&lags));
+    }
+    Ok(())
+}
+
+/// The lags as lines for each joint's `[[joint]]` block.
+fn lag_table(lags: &[ident::lag::JointLag]) -> String {
+    use std::fmt::Write;
+    let mut s =
+        "tracking lag, command to measured position (put each line in its [[joint]] block)\n"
+            .to_string();
+    for l in lags {
+        let _ = writeln!(
+            s,
+            "  {:<12} {:<16} {} move(s), spread {:.1} ms",
+            l.joint,
+            l.toml_line(),
+            l.moves,
+            l.spread * 1e3
+        );
+    }
+    s
+}
+
+fn fit(a: FitArgs) -> CmdResult {
+    let rec = read(&a.log, a.joint.as_deref())?;
     let id = identify(&rec, a.joint.as_deref(), a.method).map_err(invalid)?;
     if let Some(dir) = &a.plot {
         plots(dir, &rec, &id)?;
@@ -225,6 +286,9 @@ fn table(id: &Identification) -> String {
             let _ = writeln!(s, "  5 % band {:.3}-{:.3} rad/s", b[0], b[1]);
         }
         let _ = writeln!(s, "  {}", r.toml_line());
+    }
+    if !id.lags.is_empty() {
+        let _ = write!(s, "\n{}", lag_table(&id.lags));
     }
     s
 }

@@ -32,16 +32,27 @@ pub struct SimDaemon {
     pub dir: tempfile::TempDir,
 }
 
-/// The built-in sim config with OSC on a free port, replies to `reply`, log in `dir`, and then
-/// `edits` (which may override those too).
-pub fn sim_config(dir: &Path, reply: SocketAddr, edits: &[Override]) -> Config {
+/// The config `text` (the built-in sim config when `None`) with OSC on a free port, replies to
+/// `reply`, log in `dir`, and then `edits` (which may override those too).
+pub fn sim_config_from(
+    text: Option<&str>,
+    dir: &Path,
+    reply: SocketAddr,
+    edits: &[Override],
+) -> Config {
     let mut all = vec![
         Override::new("test", "osc.listen", "127.0.0.1:0"),
         Override::new("test", "osc.reply", reply.to_string()),
         Override::new("test", "log.dir", dir.join("logs").to_str().unwrap()),
     ];
     all.extend_from_slice(edits);
-    Config::builtin_sim_with(&all).unwrap_or_else(|e| panic!("{e}"))
+    Config::parse_with(text.unwrap_or(BUILTIN_SIM), "test config", &all)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// [`sim_config_from`] the built-in sim config.
+pub fn sim_config(dir: &Path, reply: SocketAddr, edits: &[Override]) -> Config {
+    sim_config_from(None, dir, reply, edits)
 }
 
 /// Start a daemon on the simulated arm, with the overrides `edit` adds set in the config.
@@ -51,6 +62,13 @@ pub fn start(edit: impl FnOnce(&mut Vec<Override>)) -> SimDaemon {
 
 /// [`start`], without asking for real-time scheduling when `no_realtime` (as `--no-realtime`).
 pub fn start_with(no_realtime: bool, edit: impl FnOnce(&mut Vec<Override>)) -> SimDaemon {
+    let mut edits = Vec::new();
+    edit(&mut edits);
+    start_from(None, no_realtime, &edits)
+}
+
+/// A daemon on the simulated arm with config `text` (the built-in one when `None`) and `edits`.
+pub fn start_from(text: Option<&str>, no_realtime: bool, edits: &[Override]) -> SimDaemon {
     let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     thirdarm_daemon::logger::tracing_layer::install();
     let dir = tempfile::tempdir().unwrap();
@@ -58,9 +76,7 @@ pub fn start_with(no_realtime: bool, edit: impl FnOnce(&mut Vec<Override>)) -> S
     socket
         .set_read_timeout(Some(Duration::from_millis(20)))
         .unwrap();
-    let mut edits = Vec::new();
-    edit(&mut edits);
-    let cfg = sim_config(dir.path(), socket.local_addr().unwrap(), &edits);
+    let cfg = sim_config_from(text, dir.path(), socket.local_addr().unwrap(), edits);
     // Collect replies as they come (telemetry alone would overflow the socket's buffer).
     let replies = Arc::new(Mutex::new(Vec::new()));
     {

@@ -205,7 +205,12 @@ pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::
         let heads = cfg
             .sim
             .drum_heads
-            .then(|| drums::DrumHeads::for_joint(cfg, i, pose.clone(), log.clone()))
+            .then(|| {
+                let sink = log.clone().map(|log| -> drums::ContactSink {
+                    Box::new(move |t_ns, msg| log.send(Record::Contact { t_ns, msg }))
+                });
+                drums::DrumHeads::for_joint(cfg, i, pose.clone(), sink)
+            })
             .flatten();
         // The mount's joint carries the mount (a striking joint on a mount is not simulated).
         let load: Box<dyn HornLoad> = match (mount.take_if(|_| i == mount_ix), heads) {

@@ -85,7 +85,9 @@ fn contact_angles_and_lags_are_checked() {
             &lagged(lag),
             17,
             10,
-            &[&format!("joint stick: lag_ms = {lag} ms is out of range: allowed [0, 200] ms")],
+            &[&format!(
+                "joint stick: lag_ms = {lag} ms is out of range: allowed [0, 200] ms"
+            )],
         );
     }
 }

@@ -117,6 +117,8 @@ pub struct Identification {
     pub warnings: Vec<String>,
     /// Set when the log was cut short.
     pub truncation: Option<Truncation>,
+    /// Every joint's tracking lag, for its `lag_ms` (those that moved; name order).
+    pub lags: Vec<crate::lag::JointLag>,
 }
 
 /// Identify `joint` in `rec` with `method`; without a name, the only joint with a link topic (or,
@@ -314,6 +316,7 @@ pub fn identify(
         recommendation,
         warnings,
         truncation: rec.truncation.clone(),
+        lags: crate::lag::fit_all(rec),
     })
 }
 

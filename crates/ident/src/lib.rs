@@ -3,12 +3,14 @@
 //!
 //! The chain: [`read`] a log (finished or cut short) into per-joint series, [`segment`] it into
 //! forced and free ringing windows, fit each with an [`estimate`] method, combine them with their
-//! [`uncertainty`], and [`recommend`] a shaper.
+//! [`uncertainty`], and [`recommend`] a shaper. Beside it, every joint's tracking [`lag`], which
+//! the daemon times notes with.
 
 pub mod error;
 pub mod estimate;
 pub mod extrema;
 pub mod identify;
+pub mod lag;
 pub mod linreg;
 pub mod logdec;
 pub mod nls;

@@ -66,6 +66,11 @@ struct JointCore {
     rest: f64,
     /// How long after its command the measured position follows, s.
     lag_s: f64,
+    /// Where the joint will be once everything asked of it so far is done: the target of the
+    /// last move commanded or note pose scheduled. A note's moves are predicted from here, not
+    /// from the ramp's present target: a bundle of notes scheduled at once moves the arm from
+    /// each note's pose to the next one's.
+    planned: f64,
     /// The velocity tolerance a type-only redesign is designed with.
     vtol: f64,
     /// The design asked for last (the one events report and move-time predictions use). Its wn
@@ -80,15 +85,15 @@ struct JointCore {
 }
 
 impl JointCore {
-    /// Predicted time from a move's start until the servo's measured position arrives at `to`:
-    /// the ramp, the shaper's delay and the joint's tracking lag.
-    fn move_time(&self, to: f64, velocity: f64) -> f64 {
+    /// Predicted time from a move's start at `from` until the servo's measured position
+    /// arrives at `to`: the ramp, the shaper's delay and the joint's tracking lag.
+    fn move_time(&self, from: f64, to: f64, velocity: f64) -> f64 {
         let shaping = if self.shaper.is_enabled() {
             self.shaper.delay()
         } else {
             0.0
         };
-        Ramp::duration(self.ramp.target(), to, velocity) + shaping + self.lag_s
+        Ramp::duration(from, to, velocity) + shaping + self.lag_s
     }
 
     /// Record what a change did: one the shaper applies becomes active on the first tick with
@@ -158,6 +163,7 @@ impl ControlCore {
                 max_velocity: j.max_velocity,
                 rest: j.rest,
                 lag_s: j.lag_s(),
+                planned: j.rest,
                 vtol: j.shaper.map_or(shaper::DEFAULT_VTOL, |s| s.vtol),
                 design,
                 active: design,
@@ -240,6 +246,7 @@ impl ControlCore {
             let p = if p.is_finite() { p } else { j.out.goal };
             j.ramp.reset(p);
             j.shaper.reset(p);
+            j.planned = p;
             j.out = JointOutput {
                 reference: p,
                 shaped: p,
@@ -300,6 +307,7 @@ impl ControlCore {
     pub fn stop(&mut self) {
         for j in &mut self.joints {
             j.ramp.hold();
+            j.planned = j.ramp.target();
         }
         self.schedule.clear();
         self.contacts.clear();
@@ -313,6 +321,7 @@ impl ControlCore {
         for i in 0..self.joints.len() {
             let rest = self.joints[i].rest;
             self.move_to(i, rest, None, emit);
+            self.joints[i].planned = self.joints[i].ramp.target();
         }
     }
 
@@ -419,13 +428,17 @@ impl ControlCore {
             .iter()
             .map(|&(j, a)| {
                 let jc = &self.joints[j.get()];
-                jc.move_time(a, jc.max_velocity)
+                jc.move_time(jc.planned, a, jc.max_velocity)
             })
             .fold(0.0, f64::max);
+        // The stick strikes from where it will be (it comes back there after each strike).
         let strike_lead = m.strike.map_or(0.0, |s| {
             let jc = &self.joints[s.joint.get()];
-            jc.move_time(s.contact, jc.max_velocity)
+            jc.move_time(jc.planned, s.contact, jc.max_velocity)
         });
+        for &(j, a) in &m.pose {
+            self.joints[j.get()].planned = a;
+        }
         // Start late by as much as the note cannot make it; the strike lands that much late.
         let lead = s_to_ns(pose_lead.max(strike_lead)).saturating_sub(s_to_ns(self.dt));
         let shift = (now_ns + lead).saturating_sub(due);
@@ -506,7 +519,11 @@ impl ControlCore {
 
     fn run(&mut self, command: Command, now: u64, emit: &mut dyn FnMut(RtEvent)) -> Option<bool> {
         match command {
-            Command::MoveTo(m) => self.move_to(m.joint().get(), m.angle(), m.velocity(), emit),
+            Command::MoveTo(m) => {
+                let j = m.joint().get();
+                self.move_to(j, m.angle(), m.velocity(), emit);
+                self.joints[j].planned = self.joints[j].ramp.target();
+            }
             Command::Note(n) => self.note(n, None, now, emit),
             Command::ShaperEnable { joint, enabled } => self.set_shaping(joint, enabled, emit),
             Command::ShaperDesign(d) => {
@@ -794,10 +811,13 @@ mod tests {
 
     /// The built-in config with the stick's tracking lag set to `lag_ms`.
     fn core_with_stick_lag(lag_ms: f64) -> (ControlCore, Config) {
-        let text = config::BUILTIN_SIM_TOML.replacen(
-            "name = \"stick\"",
-            &format!("name = \"stick\"\nlag_ms = {lag_ms}"),
-            1,
+        let stick = "name = \"stick\"\nlag_ms = ";
+        let at = config::BUILTIN_SIM_TOML.find(stick).unwrap() + stick.len();
+        let end = at + config::BUILTIN_SIM_TOML[at..].find('\n').unwrap();
+        let text = format!(
+            "{}{lag_ms}{}",
+            &config::BUILTIN_SIM_TOML[..at],
+            &config::BUILTIN_SIM_TOML[end..]
         );
         let cfg = Config::parse(&text, "test").unwrap();
         assert_eq!(cfg.joint(cfg.joint_index("stick").unwrap()).lag_ms, lag_ms);
@@ -895,7 +915,10 @@ mod tests {
         // The pose arrived by then too (shoulder 0.35 rad, shaped), and the stick came back up.
         assert_eq!(c.output(0).shaped, 0.35);
         assert_eq!(c.output(stick).shaped, 0.0);
-        assert!(!ev.iter().any(|e| matches!(e, RtEvent::Fault { .. })), "{ev:?}");
+        assert!(
+            !ev.iter().any(|e| matches!(e, RtEvent::Fault { .. })),
+            "{ev:?}"
+        );
     }
 
     /// Without the lag in the config the same servo meets the head 30 ms late, and the note is
@@ -930,8 +953,29 @@ mod tests {
         }
         let played = played(&ev);
         assert_eq!(played.len(), 1, "{played:?}");
-        // Pose lead: 0.35 rad at 3.45 rad/s + 0.6564 s of ZVD = 0.758 s; due at 0.1 s.
-        assert!((played[0].1 - 0.658).abs() < 0.003, "{played:?}");
+        // Pose lead: 0.35 rad at 3.45 rad/s + 0.6564 s of ZVD + the shoulder's 32 ms of lag =
+        // 0.790 s; due at 0.1 s, so 0.690 s late for a servo as late as the config says. This
+        // one follows at once: it meets the head the stick's 31 ms of lag sooner.
+        assert!((played[0].1 - (0.690 - 0.031)).abs() < 0.002, "{played:?}");
+    }
+
+    /// A crash then a closed hi-hat, both scheduled at once (one bundle): the hi-hat's pose is
+    /// predicted from the crash's (1.3 rad of shoulder, not the 0.3 rad from rest), so its
+    /// shaped shoulder command arrives the shoulder's lag before the hi-hat is due.
+    #[test]
+    fn notes_scheduled_together_move_from_each_pose_to_the_next_on_time() {
+        let (mut c, cfg) = core();
+        let mut ev = Vec::new();
+        c.note(note(&cfg, 49), Some(1500 * MS), 0, &mut |e| ev.push(e));
+        c.note(note(&cfg, 42), Some(3000 * MS), 0, &mut |e| ev.push(e));
+        let lag_ms = cfg.joint(cfg.joint_index("shoulder").unwrap()).lag_ms;
+        let arrive = 3000 - lag_ms.round() as u64;
+        let outs = run(&mut c, 0, 3100, &mut ev);
+        let first = outs.iter().position(|o| o.shaped == -0.3).unwrap() as u64;
+        assert!(
+            first.abs_diff(arrive) <= 1,
+            "arrived at {first} ms, due by {arrive}"
+        );
     }
 
     /// A head higher than the config says (the stick stops at 0.43 rad, short of the contact
