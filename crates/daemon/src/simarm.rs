@@ -14,12 +14,18 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use dynamixel::sim::{HornLoad, PtySim, PtySimHandle, SimServoConfig};
+use rand::rngs::SmallRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
 use shaper::{DiscretePlant, Hold, SecondOrder};
 
-use crate::config::Config;
+use crate::config::{Config, SimArmLinks};
 use crate::logger::{LogSender, Record};
 
 pub mod drums;
+pub mod pose;
+
+use pose::Pose;
 
 /// Inertia of the links on the mount seen at the shoulder, kg·m²: it scales the spring's pull on
 /// the horn, `J wn^2 (th - u)`, which exists so that present current shows the load.
@@ -93,13 +99,23 @@ impl SimClock {
 
 /// The elastic mount on a servo horn.
 pub struct ElasticMount {
+    /// The mount at the collinear pose (or always, without `arm`).
     model: SecondOrder,
-    plant: Option<(f64, DiscretePlant)>,
+    /// The links whose elbow sets the inertia, and where the elbow is.
+    arm: Option<(SimArmLinks, Arc<Pose>)>,
+    /// The plant as discretised: for which step (s) and elbow angle (rad).
+    plant: Option<(f64, f64, DiscretePlant)>,
     angle: Arc<LinkAngle>,
     imu: Option<(LogSender, usize)>,
+    /// The IMU's error: white noise and constant offset, rad.
+    imu_error: Option<(Normal<f64>, SmallRng, f64)>,
     clock: SimClock,
     next_sample_ns: u64,
 }
+
+/// An elbow move smaller than this (rad) keeps the mount's discretisation: it changes wn by
+/// under 1e-5 of itself.
+const REDISCRETISE_RAD: f64 = 1e-4;
 
 impl ElasticMount {
     /// A mount of natural frequency `wn` (rad/s) and damping `zeta`, at rest at `position`.
@@ -116,14 +132,42 @@ impl ElasticMount {
         Ok((
             Self {
                 model,
+                arm: None,
                 plant: None,
                 angle: angle.clone(),
                 imu,
+                imu_error: None,
                 clock: SimClock::default(),
                 next_sample_ns: 0,
             },
             angle,
         ))
+    }
+
+    /// The mount's inertia follows `links`' elbow, read from `pose`: `wn` and `zeta` of
+    /// [`Self::new`] are the collinear pose's.
+    pub fn with_arm(mut self, links: SimArmLinks, pose: Arc<Pose>) -> Self {
+        self.arm = Some((links, pose));
+        self
+    }
+
+    /// The logged IMU samples carry white noise of `noise` rad rms (seeded by `seed`) and an
+    /// offset of `bias` rad, as a real IMU's attitude estimate does.
+    pub fn with_imu_error(mut self, noise: f64, bias: f64, seed: u64) -> Self {
+        self.imu_error = Normal::new(0.0, noise)
+            .ok()
+            .map(|n| (n, SmallRng::seed_from_u64(seed), bias));
+        self
+    }
+
+    /// The elbow angle now (0, collinear, without an arm) and the mount there.
+    fn mount_now(&self) -> (f64, SecondOrder) {
+        let Some((links, pose)) = &self.arm else {
+            return (0.0, self.model);
+        };
+        let q = pose.get(links.elbow.get());
+        let (wn, zeta) = links.mount_at(q, self.model.wn(), self.model.zeta());
+        (q, SecondOrder::new(wn, zeta).unwrap_or(self.model))
     }
 }
 
@@ -132,14 +176,14 @@ impl HornLoad for ElasticMount {
         if !dt.is_finite() || dt <= 0.0 {
             return 0.0;
         }
-        let model = self.model;
         let start = self.angle.get();
-        // Re-discretise only when the simulator changes its step.
+        let (q, model) = self.mount_now();
+        // Re-discretise only when the simulator changes its step or the elbow moves.
         let plant = match &mut self.plant {
-            Some((d, p)) if *d == dt => p,
+            Some((d, at, p)) if *d == dt && (*at - q).abs() < REDISCRETISE_RAD => p,
             slot => {
                 let (position, velocity, input) = match slot {
-                    Some((_, p)) => (p.position(), p.velocity(), p.input()),
+                    Some((_, _, p)) => (p.position(), p.velocity(), p.input()),
                     None => (start, 0.0, horn),
                 };
                 let mut p = match model.discretize(dt, Hold::First) {
@@ -147,7 +191,7 @@ impl HornLoad for ElasticMount {
                     Err(_) => return 0.0,
                 };
                 p.set_state(position, velocity, input);
-                &mut slot.insert((dt, p)).1
+                &mut slot.insert((dt, q, p)).2
             }
         };
         let link = plant.step(horn);
@@ -158,14 +202,20 @@ impl HornLoad for ElasticMount {
         if self.clock.elapsed_ns >= self.next_sample_ns {
             self.next_sample_ns += IMU_PERIOD_NS;
             if let Some((log, joint)) = &self.imu {
+                let error = self
+                    .imu_error
+                    .as_mut()
+                    .map_or(0.0, |(n, rng, bias)| *bias + n.sample(rng));
                 log.send(Record::Link {
                     t_ns,
                     joint: *joint,
-                    angle: link,
+                    angle: link + error,
                 });
             }
         }
-        LINK_INERTIA * model.wn() * model.wn() * (link - horn)
+        // The spring's stiffness is the collinear pose's inertia times its wn^2 at every pose.
+        let wn0 = self.model.wn();
+        LINK_INERTIA * wn0 * wn0 * (link - horn)
     }
 }
 
@@ -192,13 +242,18 @@ pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::
         .collect();
     let mount_ix = cfg.sim.mount_joint.get();
     let mount_joint = &cfg.joints[mount_ix];
+    let pose = Pose::at_rest(cfg);
     let (mount, link) = ElasticMount::new(
         cfg.sim.mount_wn,
         cfg.sim.mount_zeta,
         mount_joint.rest,
         log.clone().map(|s| (s, mount_ix)),
     )?;
-    let pose = drums::Pose::at_rest(cfg);
+    let mount = mount.with_imu_error(cfg.sim.imu_noise, cfg.sim.imu_bias, cfg.sim.imu_seed);
+    let mount = match cfg.sim.arm {
+        Some(links) => mount.with_arm(links, pose.clone()),
+        None => mount,
+    };
     let mut mount = Some(mount);
     let mut loads: Vec<(u8, Box<dyn HornLoad>)> = Vec::with_capacity(cfg.joints.len());
     for (i, j) in cfg.joints.iter().enumerate() {
@@ -218,7 +273,7 @@ pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::
             (None, Some(h)) => Box::new(h),
             (None, None) => Box::new(dynamixel::sim::NoLoad),
         };
-        loads.push((j.id, Box::new(drums::Probed::new(pose.clone(), i, load))));
+        loads.push((j.id, Box::new(pose::Probed::new(pose.clone(), i, load))));
     }
     let pty = PtySim::spawn(link_path, servos, cfg.bus.baud, loads)?;
     Ok(SimArm { pty, link })
@@ -329,6 +384,52 @@ mod tests {
                 }
                 shortest = shortest.min(lag);
             }
+        }
+    }
+
+    /// The period of the link's ringing after a step of the horn to 1 rad, from its upward
+    /// crossings of the final value.
+    fn ringing_period(m: &mut ElasticMount, link: &LinkAngle) -> f64 {
+        let dt = 0.25e-3;
+        let mut last = 0.0;
+        let mut crossings = Vec::new();
+        for k in 0..(6.0 / dt) as usize {
+            m.step(dt, 1.0, 0.0);
+            let y = link.get();
+            if last < 1.0 && y >= 1.0 {
+                crossings.push(k as f64 * dt);
+            }
+            last = y;
+        }
+        crossings[2] - crossings[1]
+    }
+
+    /// With the built-in arm's links, bending the elbow to its limit (1.5 rad) raises the
+    /// mount's frequency by more than a quarter, and the mount rings at the predicted mode.
+    #[test]
+    fn the_mount_stiffens_as_the_elbow_bends() {
+        let cfg = Config::builtin_sim();
+        let links = cfg.sim.arm.expect("on in the built-in arm");
+        let elbow = links.elbow.get();
+        let pose = Pose::at_rest(&cfg);
+        let (wn0, zeta0) = (cfg.sim.mount_wn, cfg.sim.mount_zeta);
+        let (wn, zeta) = links.mount_at(1.5, wn0, zeta0);
+        assert!(wn / wn0 >= 1.25, "{wn} vs {wn0}");
+        assert!(
+            (zeta / zeta0 - wn / wn0).abs() < 1e-12,
+            "same damping coefficient"
+        );
+        assert_eq!(links.mount_at(0.0, wn0, zeta0), (wn0, zeta0));
+        for (q, wn, zeta) in [(0.0, wn0, zeta0), (1.5, wn, zeta)] {
+            pose.set(elbow, q);
+            let (m, link) = ElasticMount::new(wn0, zeta0, 0.0, None).unwrap();
+            let mut m = m.with_arm(links, pose.clone());
+            let period = ringing_period(&mut m, &link);
+            let expected = std::f64::consts::TAU / (wn * (1.0 - zeta * zeta).sqrt());
+            assert!(
+                (period / expected - 1.0).abs() < 2e-3,
+                "{q}: {period} vs {expected}"
+            );
         }
     }
 

@@ -300,6 +300,51 @@ pub struct SimConfig {
     /// its `contact` angle when the arm is at the note's pose, and every contact's true time is
     /// logged on `/sim/contact`; default true.
     pub drum_heads: bool,
+    /// The mount's inertia follows the elbow (`None`: a fixed mount, `sim.pose_dependent =
+    /// false`); default on when there is an elbow (`sim.elbow_joint`, or a joint named `elbow`),
+    /// with the 3rdArm's links.
+    pub arm: Option<SimArmLinks>,
+    /// The simulated IMU's white noise on each link angle sample (rad rms, [0, 0.1]); default
+    /// 5e-4 (0.03 deg, a good MEMS IMU's attitude estimate).
+    pub imu_noise: f64,
+    /// The simulated IMU's constant offset (rad, [-0.1, 0.1]); default 0.01.
+    pub imu_bias: f64,
+    /// Seed of the IMU's noise, so that a run repeats; default 1.
+    pub imu_seed: u64,
+}
+
+/// The two links of a planar arm whose elbow sets the shoulder mount's inertia.
+///
+/// About the shoulder, rods of mass `m` and length `l`, the forearm hinged at the upper arm's
+/// end: `J(q) = a + b cos q` with `a = m1 l1^2 / 3 + m2 (l1^2 + l2^2 / 3)` and `b = m2 l1 l2`
+/// (q the elbow angle, 0 collinear). The mount's stiffness `k` and damping coefficient `c` stay,
+/// so `wn(q) = wn0 sqrt(J(0) / J(q))` and `zeta(q) = zeta0 sqrt(J(0) / J(q))`: the configured
+/// `mount_wn` and `mount_zeta` are those of the collinear pose, the seed paper's worst case.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SimArmLinks {
+    /// The joint whose angle bends the arm.
+    pub elbow: JointIndex,
+    /// Upper arm: mass (kg) and length (m).
+    pub upper: (f64, f64),
+    /// Forearm with what it carries (wrist, stick): mass (kg) and length (m).
+    pub fore: (f64, f64),
+}
+
+impl SimArmLinks {
+    /// `J(q) / J(0)` at elbow angle `q`.
+    pub fn inertia_ratio(&self, q: f64) -> f64 {
+        let ((m1, l1), (m2, l2)) = (self.upper, self.fore);
+        let a = m1 * l1 * l1 / 3.0 + m2 * (l1 * l1 + l2 * l2 / 3.0);
+        let b = m2 * l1 * l2;
+        (a + b * q.cos()) / (a + b)
+    }
+
+    /// The mount's natural frequency and damping ratio at elbow angle `q`, from the collinear
+    /// pose's `wn0` and `zeta0`.
+    pub fn mount_at(&self, q: f64, wn0: f64, zeta0: f64) -> (f64, f64) {
+        let f = self.inertia_ratio(q).recip().sqrt();
+        (wn0 * f, zeta0 * f)
+    }
 }
 
 /// `[safety]`.

@@ -121,6 +121,21 @@ pub(super) struct RawSim {
     pub mount_zeta: Option<S<f64>>,
     pub mount_joint: Option<S<String>>,
     pub drum_heads: Option<S<bool>>,
+    pub pose_dependent: Option<S<bool>>,
+    pub elbow_joint: Option<S<String>>,
+    pub upper_arm: Option<S<RawLink>>,
+    pub forearm: Option<S<RawLink>>,
+    pub imu_noise: Option<S<f64>>,
+    pub imu_bias: Option<S<f64>>,
+    pub imu_seed: Option<S<i64>>,
+}
+
+/// A simulated link: `{ mass, length }`.
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawLink {
+    pub mass: S<f64>,
+    pub length: S<f64>,
 }
 
 /// `[safety]`.

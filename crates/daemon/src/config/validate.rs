@@ -15,8 +15,8 @@ use super::raw::{RawConfig, RawJoint, RawNote, RawShaper, S};
 use super::shaping::{design, ParamError};
 use super::{
     BusConfig, BusPort, Config, ConfigError, IpRange, Joint, JointIndex, LogConfig, LoopConfig,
-    Note, OscConfig, SafetyConfig, Settings, ShaperConfig, SimConfig, Strike, MAX_JOINTS,
-    SERVO_BAUDS,
+    Note, OscConfig, SafetyConfig, Settings, ShaperConfig, SimArmLinks, SimConfig, Strike,
+    MAX_JOINTS, SERVO_BAUDS,
 };
 use shaper::{Family, ShaperType, DEFAULT_VTOL};
 
@@ -650,11 +650,86 @@ impl Ctx<'_> {
             ),
         };
         let (drum_heads, _) = or_default(&s.and_then(|s| s.drum_heads.clone()), true, &t);
+        // On by default when the arm has an elbow to bend it.
+        let has_elbow =
+            joints.iter().any(|j| j.name == "elbow") || s.is_some_and(|s| s.elbow_joint.is_some());
+        let (pose_dependent, pd_span) =
+            or_default(&s.and_then(|s| s.pose_dependent.clone()), has_elbow, &t);
+        let arm = if pose_dependent {
+            let elbow = match s.and_then(|s| s.elbow_joint.as_ref()) {
+                Some(name) => self.joint_ref("sim.elbow_joint", name, joints)?,
+                None => match joints.iter().position(|j| j.name == "elbow") {
+                    Some(i) => JointIndex::new(i),
+                    None => return Err(self.err(pd_span, "sim.pose_dependent = true needs the joint that bends the arm: set sim.elbow_joint, or sim.pose_dependent = false")),
+                },
+            };
+            if elbow == mount_joint {
+                return Err(self.err(
+                    pd_span,
+                    "sim.elbow_joint is the mount's own joint: name the joint that bends the arm",
+                ));
+            }
+            let link = |key: &str, raw: Option<&S<super::raw::RawLink>>, default: (f64, f64)| {
+                raw.map_or(Ok(default), |l| {
+                    let l = l.get_ref();
+                    let m = self.num(
+                        &format!("sim.{key}.mass"),
+                        (*l.mass.get_ref(), l.mass.span()),
+                        0.01,
+                        100.0,
+                        " kg",
+                    )?;
+                    let len = self.num(
+                        &format!("sim.{key}.length"),
+                        (*l.length.get_ref(), l.length.span()),
+                        0.01,
+                        10.0,
+                        " m",
+                    )?;
+                    Ok((m, len))
+                })
+            };
+            Some(SimArmLinks {
+                elbow,
+                upper: link(
+                    "upper_arm",
+                    s.and_then(|s| s.upper_arm.as_ref()),
+                    (0.4, 0.3),
+                )?,
+                fore: link("forearm", s.and_then(|s| s.forearm.as_ref()), (1.0, 0.3))?,
+            })
+        } else {
+            None
+        };
+        let imu_noise = self.num(
+            "sim.imu_noise",
+            or_default(&s.and_then(|s| s.imu_noise.clone()), 5e-4, &t),
+            0.0,
+            0.1,
+            " rad",
+        )?;
+        let imu_bias = self.num(
+            "sim.imu_bias",
+            or_default(&s.and_then(|s| s.imu_bias.clone()), 0.01, &t),
+            -0.1,
+            0.1,
+            " rad",
+        )?;
+        let imu_seed: u64 = self.int(
+            "sim.imu_seed",
+            or_default(&s.and_then(|s| s.imu_seed.clone()), 1, &t),
+            0..=i64::MAX,
+            "",
+        )?;
         Ok(SimConfig {
             mount_wn,
             mount_zeta: z,
             mount_joint,
             drum_heads,
+            arm,
+            imu_noise,
+            imu_bias,
+            imu_seed,
         })
     }
 

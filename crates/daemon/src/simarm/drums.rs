@@ -4,16 +4,16 @@
 //! the daemon's own estimate of the contact with.
 //!
 //! The drum under the stick is found from the pose: every joint's load publishes its horn angle
-//! ([`Pose`], through [`Probed`]), and a head is there when each joint of its note's pose is within
+//! ([`Pose`], through [`super::pose::Probed`]), and a head is there when each joint of its note's pose is within
 //! [`POSE_TOLERANCE`] of the pose's angle (notes sharing a pose share the first one's head). In
 //! between drums the stick swings through the air.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use dynamixel::sim::HornLoad;
 use thirdarm_log::ContactMsg;
 
+use super::pose::Pose;
 use super::SimClock;
 use crate::config::Config;
 
@@ -31,52 +31,6 @@ pub const STIFFNESS: f64 = 20_000.0;
 /// The head's damping (N·m·s/rad): a damping ratio of 0.2 on that mode, so a stick bounces off
 /// at about half its speed, as off a tuned drum.
 pub const DAMPING: f64 = 4.0;
-
-/// The horn angle of every joint (f64 bits), published by each servo's load as it steps.
-#[derive(Debug)]
-pub struct Pose(Box<[AtomicU64]>);
-
-impl Pose {
-    /// Every joint at its rest angle.
-    pub fn at_rest(cfg: &Config) -> Arc<Pose> {
-        Arc::new(Pose(
-            cfg.joints
-                .iter()
-                .map(|j| AtomicU64::new(j.rest.to_bits()))
-                .collect(),
-        ))
-    }
-
-    /// Joint `j`'s horn angle, rad.
-    pub fn get(&self, j: usize) -> f64 {
-        f64::from_bits(self.0[j].load(Ordering::Relaxed))
-    }
-
-    fn set(&self, j: usize, angle: f64) {
-        self.0[j].store(angle.to_bits(), Ordering::Relaxed);
-    }
-}
-
-/// A joint's load that also publishes the joint's horn angle in the [`Pose`].
-pub struct Probed {
-    pose: Arc<Pose>,
-    joint: usize,
-    inner: Box<dyn HornLoad>,
-}
-
-impl Probed {
-    /// `inner` on joint `joint`, publishing into `pose`.
-    pub fn new(pose: Arc<Pose>, joint: usize, inner: Box<dyn HornLoad>) -> Self {
-        Probed { pose, joint, inner }
-    }
-}
-
-impl HornLoad for Probed {
-    fn step(&mut self, dt: f64, horn: f64, velocity: f64) -> f64 {
-        self.pose.set(self.joint, horn);
-        self.inner.step(dt, horn, velocity)
-    }
-}
 
 /// One drum: where the arm must be, and the angle its head stops the stick at.
 #[derive(Debug, Clone, PartialEq)]
@@ -206,6 +160,7 @@ impl std::fmt::Debug for DrumHeads {
 
 #[cfg(test)]
 mod tests {
+    use super::super::pose::Probed;
     use super::*;
     use dynamixel::sim::{SimBus, SimServoConfig};
     use dynamixel::table::{self, mx64};
