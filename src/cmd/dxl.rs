@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use clap::Subcommand;
 use dynamixel::packet::MAX_ID;
-use dynamixel::serial;
+use dynamixel::serial::{self, Serial};
 use dynamixel::table::{mx64, Register, TABLE_LEN};
 use dynamixel::transport::{Bus, BusError, PingReply};
 
@@ -117,7 +117,7 @@ struct Target {
 }
 
 impl Port {
-    fn open(&self) -> Result<Bus, CmdError> {
+    fn open(&self) -> Result<Bus<Serial>, CmdError> {
         let baud = check_baud(self.baud)?;
         if !(self.allowance_ms.is_finite() && (0.0..=1000.0).contains(&self.allowance_ms)) {
             return Err(CmdError::Invalid(format!(

@@ -12,11 +12,13 @@ use crate::decoder::{Decoder, Frame};
 use crate::instruction::{self, BulkReadEntry, Instruction, ResetMode};
 use crate::packet::BROADCAST_ID;
 use crate::port::Port;
+#[cfg(feature = "serialport")]
 use crate::serial::{latency_timer, Serial};
 use crate::status::{ErrorNumber, PING_PARAMS_LEN};
 use crate::table::mx64;
 use crate::timing::{self, status_len};
 use std::io;
+#[cfg(feature = "serialport")]
 use std::path::Path;
 use std::time::Duration;
 
@@ -111,8 +113,9 @@ pub struct ReadReply {
     pub data: Vec<u8>,
 }
 
-/// A Protocol 2.0 bus on a [`Port`] (a serial port unless said otherwise).
-pub struct Bus<P: Port = Serial> {
+/// A Protocol 2.0 bus on a [`Port`]: `Bus<Serial>` on hardware (feature `serialport`),
+/// `Bus<SimBus>` on simulated servos (feature `sim`).
+pub struct Bus<P: Port> {
     port: P,
     timing: Timing,
     tx: [u8; BUF_LEN],
@@ -130,6 +133,8 @@ impl<P: Port> std::fmt::Debug for Bus<P> {
     }
 }
 
+#[cfg(feature = "serialport")]
+#[cfg_attr(docsrs, doc(cfg(feature = "serialport")))]
 impl Bus<Serial> {
     /// Open `path` at `baud` with the default [`Timing`], its USB allowance raised to the
     /// adapter's FTDI latency timer + 1 ms when that is longer (a warning says so above 1 ms).
@@ -143,13 +148,15 @@ impl Bus<Serial> {
         Self::open_with(path, baud, timing)
     }
 
-    /// Open with explicit timing (warns when the FTDI latency timer is above 1 ms).
+    /// Open with explicit timing (warns through `tracing`, with that feature, when the FTDI
+    /// latency timer is above 1 ms).
     pub fn open_with(path: impl AsRef<Path>, baud: u32, timing: Timing) -> Result<Self, BusError> {
         let path = path.as_ref();
         let port = Serial::open(path, baud).map_err(|source| BusError::Open {
             port: path.display().to_string(),
             source,
         })?;
+        #[cfg(feature = "tracing")]
         if let Ok(Some(ms)) = latency_timer(path) {
             if ms > 1 {
                 tracing::warn!(

@@ -3,6 +3,7 @@
 
 use dynamixel::instruction::BulkReadEntry;
 use dynamixel::port::Port;
+use dynamixel::serial::Serial;
 use dynamixel::sim::{PtySim, PtySimHandle, SimBus, SimServoConfig};
 use dynamixel::table::{mx64, HardwareError};
 use dynamixel::timing::{self, status_len};
@@ -19,7 +20,7 @@ fn sim_bus(ids: &[u8]) -> Bus<SimBus> {
 }
 
 /// Tests over a pty that are not about deadlines allow for a busy test machine's scheduler.
-fn open(link: &std::path::Path) -> Bus {
+fn open(link: &std::path::Path) -> Bus<Serial> {
     Bus::open_with(
         link,
         BAUD,

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
+use dynamixel::serial::Serial;
 use dynamixel::sim::StallMeter;
 use dynamixel::table::{self, mx64};
 use dynamixel::transport::{Ack, Bus, BusError, ReplyError, Timing};
@@ -21,7 +22,7 @@ pub struct DxlLink {
     baud: u32,
     timing: Timing,
     /// `None` until [`ServoLink::open`] first succeeds.
-    bus: Option<Bus>,
+    bus: Option<Bus<Serial>>,
     data: [u8; STATE_LEN as usize * MAX_SERVOS],
     acks: [Result<Ack, ReplyError>; MAX_SERVOS],
     /// Under `--sim`, the simulator's stalls: a deadline that ran out while it was stalled is
@@ -73,7 +74,7 @@ impl DxlLink {
     }
 
     /// The open bus, or [`LinkError::Disconnected`] before it was opened.
-    fn bus(&mut self) -> Result<&mut Bus, LinkError> {
+    fn bus(&mut self) -> Result<&mut Bus<Serial>, LinkError> {
         self.bus.as_mut().ok_or(LinkError::Disconnected)
     }
 

@@ -11,14 +11,20 @@
 
 mod bus;
 mod motion;
+#[cfg(feature = "pty")]
 mod pty;
 mod servo;
+#[cfg(feature = "pty")]
 mod stall;
 
 pub use bus::{LineNoise, ScheduledReply, SimBus, SimStats};
 pub use motion::{MotorModel, Profile};
+#[cfg(feature = "pty")]
+#[cfg_attr(docsrs, doc(cfg(feature = "pty")))]
 pub use pty::{PtySim, PtySimHandle};
 pub use servo::SimServo;
+#[cfg(feature = "pty")]
+#[cfg_attr(docsrs, doc(cfg(feature = "pty")))]
 pub use stall::{StallMeter, STALL_THRESHOLD};
 
 /// The mechanical load on a servo horn.
