@@ -7,25 +7,38 @@ use std::io::Read;
 use std::os::fd::AsFd;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use dynamixel::instruction::{encode_sync_write, encode_sync_write_u32};
-use dynamixel::{crc, Decoder};
+use dynamixel::instruction::{Instruction, SyncWrite, SyncWriteEntry};
+use dynamixel::table::mx64;
+use dynamixel::{crc, Decoder, BROADCAST_ID};
 
-const GOALS: [(u8, u32); 4] = [(1, 2048), (2, 1024), (3, 3072), (4, 0)];
+const GOALS: [(u8, i32); 4] = [(1, 2048), (2, 1024), (3, 3072), (4, 0)];
 
 fn encode(c: &mut Criterion) {
     let mut g = c.benchmark_group("encode_sync_write_4");
     let mut buf = [0u8; 64];
+    // Typed values packed into a scratch buffer, as `Bus::sync_write` does every tick.
+    let mut scratch = [0u8; 64];
     g.bench_function("ours_u32", |b| {
-        b.iter(|| encode_sync_write_u32(&mut buf, 116, black_box(&GOALS)).unwrap())
+        b.iter(|| {
+            let w = SyncWrite::from_values(116, black_box(&GOALS), &mut scratch).unwrap();
+            Instruction::SyncWrite(w)
+                .emit(BROADCAST_ID, &mut buf)
+                .unwrap()
+        })
     });
     let data: Vec<[u8; 4]> = GOALS.iter().map(|&(_, v)| v.to_le_bytes()).collect();
-    let blocks: Vec<(u8, &[u8])> = GOALS
+    let entries: Vec<SyncWriteEntry<'_>> = GOALS
         .iter()
         .zip(&data)
-        .map(|(&(id, _), d)| (id, &d[..]))
+        .map(|(&(id, _), d)| SyncWriteEntry { id, data: d })
         .collect();
     g.bench_function("ours_slices", |b| {
-        b.iter(|| encode_sync_write(&mut buf, 116, 4, black_box(&blocks)).unwrap())
+        b.iter(|| {
+            let w = SyncWrite::new(116, 4, black_box(&entries)).unwrap();
+            Instruction::SyncWrite(w)
+                .emit(BROADCAST_ID, &mut buf)
+                .unwrap()
+        })
     });
     g.finish();
 }
@@ -92,12 +105,20 @@ fn sync_write_onto_a_pty(c: &mut Criterion) {
     let mut g = c.benchmark_group("pty_sync_write_4");
     let mut ours = dynamixel::transport::Bus::open(drained_pty(), 1_000_000).unwrap();
     g.bench_function("ours", |b| {
-        b.iter(|| ours.sync_write_u32(116, black_box(&GOALS)).unwrap())
+        b.iter(|| {
+            ours.sync_write(mx64::GOAL_POSITION, black_box(&GOALS))
+                .unwrap()
+        })
     });
     let mut theirs = dynamixel2::Bus::open(drained_pty(), 1_000_000).unwrap();
     let data: Vec<dynamixel2::instructions::SyncWriteData<u32>> = GOALS
         .iter()
-        .map(|&(motor_id, data)| dynamixel2::instructions::SyncWriteData { motor_id, data })
+        .map(
+            |&(motor_id, goal)| dynamixel2::instructions::SyncWriteData {
+                motor_id,
+                data: goal as u32,
+            },
+        )
         .collect();
     g.bench_function("dynamixel2", |b| {
         b.iter(|| theirs.sync_write_u32(116, black_box(&data)).unwrap())

@@ -153,11 +153,14 @@ enum Resolved {
 impl Target {
     fn resolve(&self) -> Result<Resolved, CmdError> {
         match (&self.reg, self.addr) {
-            (Some(name), _) => mx64::by_name(name).map(Resolved::Register).ok_or_else(|| {
-                CmdError::Invalid(format!(
-                    "--reg {name} is not an MX-64(2.0) register (e.g. present_position)"
-                ))
-            }),
+            (Some(name), _) => mx64::TABLE
+                .by_name(name)
+                .map(Resolved::Register)
+                .ok_or_else(|| {
+                    CmdError::Invalid(format!(
+                        "--reg {name} is not an MX-64(2.0) register (e.g. present_position)"
+                    ))
+                }),
             (None, Some(a)) => {
                 let end = usize::from(a) + usize::from(self.len);
                 if self.len == 0 || end > TABLE_LEN {
@@ -244,7 +247,7 @@ pub fn run(args: Args) -> CmdResult {
                 Resolved::Range(a, n) => (a, n),
             };
             let mut data = vec![0u8; usize::from(len)];
-            let ack = bus.read(id, address, &mut data).map_err(failed)?;
+            let ack = bus.read_bytes(id, address, &mut data).map_err(failed)?;
             let hex: Vec<String> = data.iter().map(|b| format!("{b:02X}")).collect();
             match what {
                 Resolved::Register(r) => {
@@ -299,7 +302,10 @@ pub fn run(args: Args) -> CmdResult {
                     (a, bytes)
                 }
             };
-            let ack = port.open()?.write(id, address, &data).map_err(failed)?;
+            let ack = port
+                .open()?
+                .write_bytes(id, address, &data)
+                .map_err(failed)?;
             println!(
                 "ok{}",
                 if ack.alert {

@@ -2,22 +2,30 @@
 //!
 //! Without a port argument it scans simulated servos instead, so the example runs anywhere.
 
-use dynamixel::port::Port;
-use dynamixel::sim::{SimBus, SimServoConfig};
-use dynamixel::table::mx64;
-use dynamixel::transport::{Bus, BusError, Timing};
+mod common;
 
-/// Scan, then read each servo's present position.
+use dynamixel::port::Port;
+use dynamixel::table::ControlTable;
+use dynamixel::transport::{Bus, BusError};
+
+/// Scan, then read each servo's present position with its model's table.
 fn report<P: Port>(bus: &mut Bus<P>) -> Result<(), BusError> {
     for p in bus.scan()? {
-        let mut b = [0u8; 4];
-        bus.read(p.id, mx64::PRESENT_POSITION.address, &mut b)?;
+        let Some(table) = ControlTable::for_model(p.model) else {
+            println!("id {:3}: model {} (no table in this crate)", p.id, p.model);
+            continue;
+        };
+        // Present Position has the same address on every model of the layout; its conversion
+        // is the table's.
+        let reg = dynamixel::table::mx64::PRESENT_POSITION;
+        let ticks = bus.read(p.id, reg)?;
         println!(
-            "id {:3}: model {}, firmware {}, position {} ticks{}",
+            "id {:3}: {} (model {}), firmware {}, position {:+.3} rad{}",
             p.id,
+            table.model.name,
             p.model,
             p.firmware,
-            i32::from_le_bytes(b),
+            reg.to_si(ticks),
             if p.alert { " (hardware error)" } else { "" }
         );
     }
@@ -25,18 +33,8 @@ fn report<P: Port>(bus: &mut Bus<P>) -> Result<(), BusError> {
 }
 
 fn main() -> Result<(), BusError> {
-    let mut args = std::env::args().skip(1);
-    match args.next() {
-        Some(path) => {
-            // The factory baud rate unless one is given.
-            let factory = dynamixel::timing::baud_from_index(mx64::BAUD_RATE.default as u8);
-            let baud = args.next().and_then(|b| b.parse().ok()).or(factory);
-            report(&mut Bus::open(path, baud.unwrap_or_default())?)
-        }
-        None => {
-            let servos = [SimServoConfig::mx64(1), SimServoConfig::mx64(7)];
-            let mut bus = Bus::new(SimBus::new(&servos, 1_000_000), Timing::default());
-            report(&mut bus)
-        }
+    match common::serial_from_args()? {
+        (Some(mut bus), _) => report(&mut bus),
+        (None, _) => report(&mut common::simulated(&[1, 7], 57_600)),
     }
 }

@@ -1,11 +1,36 @@
-//! Instruction packets: a typed [`Instruction`] parsed from and emitted into bytes, plus
-//! allocation-free `encode_*` functions for the shapes the host sends (a 1 kHz control loop
-//! calls [`encode_sync_write_u32`] every millisecond).
+//! Instruction packets: one typed [`Instruction`] per instruction of Protocol 2.0, parsed from
+//! bytes ([`Instruction::parse`]) and emitted into a caller's buffer ([`Instruction::emit`])
+//! without allocating.
+//!
+//! Every view is built from parts the same way, whether it was received or is to be sent: a sync
+//! write from [`SyncWriteEntry`]s ([`SyncWrite::new`], or [`SyncWrite::from_values`] for one
+//! typed value per servo), a bulk read from [`BulkReadEntry`]s, a bulk write from
+//! [`BulkWriteEntry`]s; iterating a view yields those entries again, and a view built from parts
+//! equals the same view parsed back from its packet.
+//!
+//! ```
+//! use dynamixel::instruction::{Instruction, SyncWrite, SyncWriteEntry};
+//! use dynamixel::BROADCAST_ID;
+//!
+//! let entries = [
+//!     SyncWriteEntry { id: 1, data: &2048i32.to_le_bytes() },
+//!     SyncWriteEntry { id: 2, data: &1024i32.to_le_bytes() },
+//! ];
+//! let ins = Instruction::SyncWrite(SyncWrite::new(116, 4, &entries).unwrap());
+//! let mut buf = [0u8; 64];
+//! let n = ins.emit(BROADCAST_ID, &mut buf).unwrap();
+//! assert_eq!(n, ins.buffer_len());
+//! // Parsed back, it is the same instruction.
+//! let mut decoder: dynamixel::Decoder = dynamixel::Decoder::new();
+//! let frame = decoder.decode(&mut &buf[..n]).unwrap().unwrap();
+//! assert_eq!(frame.instruction_packet().unwrap().instruction, ins);
+//! ```
 //!
 //! Every instruction knows its packet length before it is built ([`Instruction::buffer_len`]),
 //! from the formulas of [`crate::timing`].
 
-use crate::packet::{PacketWriter, BROADCAST_ID};
+use crate::packet::PacketWriter;
+use crate::table::WireValue;
 use crate::{timing, Error};
 
 /// Bytes of a start address: the parameters of a write begin with it.
@@ -93,6 +118,15 @@ pub enum BackupOp {
     Restore,
 }
 
+/// One servo's block of a sync write: its ID and the data for the common range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct SyncWriteEntry<'a> {
+    /// The servo.
+    pub id: u8,
+    /// Bytes written at the sync write's address (as many as its length says).
+    pub data: &'a [u8],
+}
+
 /// One servo's range in a bulk read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct BulkReadEntry {
@@ -104,18 +138,122 @@ pub struct BulkReadEntry {
     pub length: u16,
 }
 
-/// Sync write parameters: one address and length, then `id | data` blocks (validated).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// One servo's write in a bulk write: its ID, its own address and its own data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct BulkWriteEntry<'a> {
+    /// The servo.
+    pub id: u8,
+    /// First address.
+    pub address: u16,
+    /// Bytes to write there.
+    pub data: &'a [u8],
+}
+
+/// Where a view's entries come from: the parameters of a received packet (validated by
+/// [`Instruction::parse`]), or the caller's entries (checked by the view's `new`). A view of
+/// either kind iterates, compares and emits the same way, so a packet built from parts and the
+/// same packet parsed back are equal.
+#[derive(Debug, Clone, Copy)]
+enum Source<'a, E> {
+    Wire(&'a [u8]),
+    Parts(&'a [E]),
+}
+
+impl<'a, E: Copy> Source<'a, E> {
+    /// The wire bytes cut into entries by `cut`, or the parts as they are: one iterator type
+    /// for both (one of the two halves is always empty).
+    fn iter<I: Iterator<Item = E> + 'a>(
+        self,
+        cut: impl FnOnce(&'a [u8]) -> I,
+    ) -> impl Iterator<Item = E> + 'a {
+        let (wire, parts): (&'a [u8], &'a [E]) = match self {
+            Source::Wire(w) => (w, &[]),
+            Source::Parts(p) => (&[], p),
+        };
+        cut(wire).chain(parts.iter().copied())
+    }
+}
+
+fn bad_params(instruction: u8, reason: &'static str) -> Error {
+    Error::BadParams {
+        instruction,
+        reason,
+    }
+}
+
+/// Sync write parameters: one address and length, then one [`SyncWriteEntry`] per servo.
+#[derive(Debug, Clone, Copy)]
 pub struct SyncWrite<'a> {
     address: u16,
     length: u16,
-    blocks: &'a [u8],
+    blocks: Source<'a, SyncWriteEntry<'a>>,
 }
 
 impl<'a> SyncWrite<'a> {
+    /// `length` bytes at `address` of each entry's servo: every entry's data must have
+    /// `length` bytes ([`Error::DataLength`]), and there must be at least one entry and one
+    /// byte ([`Error::BadParams`]), as [`Instruction::parse`] requires of a received one.
+    pub fn new(
+        address: u16,
+        length: u16,
+        entries: &'a [SyncWriteEntry<'a>],
+    ) -> Result<Self, Error> {
+        if length == 0 || entries.is_empty() {
+            return Err(bad_params(
+                code::SYNC_WRITE,
+                "sync write needs at least one servo and one byte",
+            ));
+        }
+        if let Some(e) = entries.iter().find(|e| e.data.len() != usize::from(length)) {
+            return Err(Error::DataLength {
+                id: e.id,
+                expected: usize::from(length),
+                got: e.data.len(),
+            });
+        }
+        Ok(SyncWrite {
+            address,
+            length,
+            blocks: Source::Parts(entries),
+        })
+    }
+
+    /// One `value` per servo at `address`, their little-endian bytes packed into `scratch`
+    /// (`(1 + T::SIZE)` bytes per servo): the allocation-free way to build a control loop's
+    /// per-tick goals, which [`crate::transport::Bus::sync_write`] takes.
+    pub fn from_values<T: WireValue>(
+        address: u16,
+        values: &[(u8, T)],
+        scratch: &'a mut [u8],
+    ) -> Result<Self, Error> {
+        let per = 1 + T::SIZE;
+        let needed = per * values.len();
+        let blocks = scratch
+            .get_mut(..needed)
+            .ok_or(Error::BufferTooSmall { needed })?;
+        if values.is_empty() {
+            return Err(bad_params(
+                code::SYNC_WRITE,
+                "sync write needs at least one servo",
+            ));
+        }
+        for (block, &(id, v)) in blocks.chunks_exact_mut(per).zip(values) {
+            block[0] = id;
+            v.write_le(&mut block[1..]);
+        }
+        Ok(SyncWrite {
+            address,
+            length: T::SIZE as u16,
+            blocks: Source::Wire(blocks),
+        })
+    }
+
     /// Number of servos written.
     pub fn servos(&self) -> usize {
-        self.blocks.len() / (1 + usize::from(self.length))
+        match self.blocks {
+            Source::Wire(w) => w.len() / (1 + usize::from(self.length)),
+            Source::Parts(p) => p.len(),
+        }
     }
     /// First address written.
     pub fn address(&self) -> u16 {
@@ -125,64 +263,126 @@ impl<'a> SyncWrite<'a> {
     pub fn length(&self) -> u16 {
         self.length
     }
-    /// `(id, data)` per servo.
-    pub fn iter(&self) -> impl Iterator<Item = (u8, &'a [u8])> + 'a {
-        self.blocks
-            .chunks_exact(1 + usize::from(self.length))
-            .map(|c| (c[0], &c[1..]))
+    /// The entries, in packet order.
+    pub fn iter(&self) -> impl Iterator<Item = SyncWriteEntry<'a>> + 'a {
+        let per = 1 + usize::from(self.length);
+        self.blocks.iter(move |w| {
+            w.chunks_exact(per).map(|c| SyncWriteEntry {
+                id: c[0],
+                data: &c[1..],
+            })
+        })
     }
 }
 
-/// Bulk read parameters: `id | address | length` entries of 5 bytes (validated).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+impl PartialEq for SyncWrite<'_> {
+    fn eq(&self, other: &Self) -> bool {
+        (self.address, self.length) == (other.address, other.length) && self.iter().eq(other.iter())
+    }
+}
+impl Eq for SyncWrite<'_> {}
+
+/// Bulk read parameters: one [`BulkReadEntry`] (5 bytes on the wire) per servo.
+#[derive(Debug, Clone, Copy)]
 pub struct BulkRead<'a> {
-    raw: &'a [u8],
+    entries: Source<'a, BulkReadEntry>,
 }
 
 impl<'a> BulkRead<'a> {
+    /// Read each entry's range; at least one entry ([`Error::BadParams`]).
+    pub fn new(entries: &'a [BulkReadEntry]) -> Result<Self, Error> {
+        if entries.is_empty() {
+            return Err(bad_params(
+                code::BULK_READ,
+                "bulk read needs at least one entry",
+            ));
+        }
+        Ok(BulkRead {
+            entries: Source::Parts(entries),
+        })
+    }
     /// Number of entries.
     pub fn entries(&self) -> usize {
-        self.raw.len() / BULK_READ_ENTRY_LEN
+        match self.entries {
+            Source::Wire(w) => w.len() / BULK_READ_ENTRY_LEN,
+            Source::Parts(p) => p.len(),
+        }
     }
     /// The entries in order.
     pub fn iter(&self) -> impl Iterator<Item = BulkReadEntry> + 'a {
-        self.raw
-            .chunks_exact(BULK_READ_ENTRY_LEN)
-            .map(|c| BulkReadEntry {
+        self.entries.iter(|w| {
+            w.chunks_exact(BULK_READ_ENTRY_LEN).map(|c| BulkReadEntry {
                 id: c[0],
                 address: u16::from_le_bytes([c[1], c[2]]),
                 length: u16::from_le_bytes([c[3], c[4]]),
             })
+        })
     }
 }
 
-/// Bulk write parameters: `id | address | length | data` entries (validated).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+impl PartialEq for BulkRead<'_> {
+    fn eq(&self, other: &Self) -> bool {
+        self.iter().eq(other.iter())
+    }
+}
+impl Eq for BulkRead<'_> {}
+
+/// Bulk write parameters: one [`BulkWriteEntry`] (`id | address | length | data` on the wire)
+/// per servo.
+#[derive(Debug, Clone, Copy)]
 pub struct BulkWrite<'a> {
-    raw: &'a [u8],
+    entries: Source<'a, BulkWriteEntry<'a>>,
 }
 
 impl<'a> BulkWrite<'a> {
+    /// Write each entry's data at its address: at least one entry ([`Error::BadParams`]), each
+    /// with at most 65535 bytes ([`Error::TooLong`]).
+    pub fn new(entries: &'a [BulkWriteEntry<'a>]) -> Result<Self, Error> {
+        if entries.is_empty() {
+            return Err(bad_params(
+                code::BULK_WRITE,
+                "bulk write needs at least one entry",
+            ));
+        }
+        if let Some(e) = entries
+            .iter()
+            .find(|e| e.data.len() > usize::from(u16::MAX))
+        {
+            return Err(Error::TooLong {
+                length: e.data.len(),
+                max: usize::from(u16::MAX),
+            });
+        }
+        Ok(BulkWrite {
+            entries: Source::Parts(entries),
+        })
+    }
     /// Number of entries.
     pub fn entries(&self) -> usize {
         self.iter().count()
     }
     /// Data bytes of all entries together.
     pub fn data_len(&self) -> usize {
-        self.iter().map(|(_, _, d)| d.len()).sum()
+        self.iter().map(|e| e.data.len()).sum()
     }
-    /// `(id, address, data)` per entry.
-    pub fn iter(&self) -> impl Iterator<Item = (u8, u16, &'a [u8])> + 'a {
-        let mut rest = self.raw;
-        core::iter::from_fn(move || {
-            let (head, tail) = rest.split_at_checked(BULK_READ_ENTRY_LEN)?;
-            let n = usize::from(u16::from_le_bytes([head[3], head[4]]));
-            let (data, tail) = tail.split_at_checked(n)?;
-            rest = tail;
-            Some((head[0], u16::from_le_bytes([head[1], head[2]]), data))
+    /// The entries in order.
+    pub fn iter(&self) -> impl Iterator<Item = BulkWriteEntry<'a>> + 'a {
+        self.entries.iter(|mut rest| {
+            core::iter::from_fn(move || {
+                let (head, tail) = rest.split_at_checked(BULK_READ_ENTRY_LEN)?;
+                let n = usize::from(u16::from_le_bytes([head[3], head[4]]));
+                let (data, tail) = tail.split_at_checked(n)?;
+                rest = tail;
+                Some(BulkWriteEntry {
+                    id: head[0],
+                    address: u16::from_le_bytes([head[1], head[2]]),
+                    data,
+                })
+            })
         })
     }
 
+    /// True when `raw` is whole entries.
     fn validate(raw: &[u8]) -> bool {
         let mut rest = raw;
         while !rest.is_empty() {
@@ -198,6 +398,13 @@ impl<'a> BulkWrite<'a> {
         true
     }
 }
+
+impl PartialEq for BulkWrite<'_> {
+    fn eq(&self, other: &Self) -> bool {
+        self.iter().eq(other.iter())
+    }
+}
+impl Eq for BulkWrite<'_> {}
 
 /// A typed instruction, borrowing its data from the packet or the caller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -351,14 +558,16 @@ impl<'a> Instruction<'a> {
                 Instruction::SyncWrite(SyncWrite {
                     address,
                     length,
-                    blocks,
+                    blocks: Source::Wire(blocks),
                 })
             }
             code::BULK_READ | code::FAST_BULK_READ => {
                 if p.is_empty() || p.len() % BULK_READ_ENTRY_LEN != 0 {
                     return bad("bulk read entries are 5 bytes each (id, address, length)");
                 }
-                let r = BulkRead { raw: p };
+                let r = BulkRead {
+                    entries: Source::Wire(p),
+                };
                 if instruction == code::BULK_READ {
                     Instruction::BulkRead(r)
                 } else {
@@ -369,7 +578,9 @@ impl<'a> Instruction<'a> {
                 if p.is_empty() || !BulkWrite::validate(p) {
                     return bad("bulk write entries are id, address, length and length data bytes");
                 }
-                Instruction::BulkWrite(BulkWrite { raw: p })
+                Instruction::BulkWrite(BulkWrite {
+                    entries: Source::Wire(p),
+                })
             }
             other => return Err(Error::UnknownInstruction(other)),
         })
@@ -461,10 +672,27 @@ impl<'a> Instruction<'a> {
             Instruction::SyncWrite(s) => {
                 w.push_u16(s.address)?;
                 w.push_u16(s.length)?;
-                w.push_slice(s.blocks)?;
+                for e in s.iter() {
+                    w.push(e.id)?;
+                    w.push_slice(e.data)?;
+                }
             }
-            Instruction::BulkRead(b) | Instruction::FastBulkRead(b) => w.push_slice(b.raw)?,
-            Instruction::BulkWrite(b) => w.push_slice(b.raw)?,
+            Instruction::BulkRead(b) | Instruction::FastBulkRead(b) => {
+                for e in b.iter() {
+                    w.push(e.id)?;
+                    w.push_u16(e.address)?;
+                    w.push_u16(e.length)?;
+                }
+            }
+            Instruction::BulkWrite(b) => {
+                for e in b.iter() {
+                    w.push(e.id)?;
+                    w.push_u16(e.address)?;
+                    // At most u16::MAX bytes: checked by `BulkWrite::new` or by the packet.
+                    w.push_u16(e.data.len() as u16)?;
+                    w.push_slice(e.data)?;
+                }
+            }
         }
         w.finish()
     }
@@ -473,7 +701,7 @@ impl<'a> Instruction<'a> {
 /// A typed instruction and the ID it is sent to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct InstructionPacket<'a> {
-    /// Destination servo or [`BROADCAST_ID`].
+    /// Destination servo or [`crate::packet::BROADCAST_ID`].
     pub id: u8,
     /// What to do.
     pub instruction: Instruction<'a>,
@@ -491,151 +719,66 @@ impl InstructionPacket<'_> {
     }
 }
 
-/// Ping `id` (or broadcast).
-pub fn encode_ping(buf: &mut [u8], id: u8) -> Result<usize, Error> {
-    Instruction::Ping.emit(id, buf)
-}
-
-/// Read `length` bytes at `address` of `id`.
-pub fn encode_read(buf: &mut [u8], id: u8, address: u16, length: u16) -> Result<usize, Error> {
-    Instruction::Read { address, length }.emit(id, buf)
-}
-
-/// Write `data` at `address` of `id`.
-pub fn encode_write(buf: &mut [u8], id: u8, address: u16, data: &[u8]) -> Result<usize, Error> {
-    Instruction::Write { address, data }.emit(id, buf)
-}
-
-/// Reboot `id`.
-pub fn encode_reboot(buf: &mut [u8], id: u8) -> Result<usize, Error> {
-    Instruction::Reboot.emit(id, buf)
-}
-
-/// Sync read `length` bytes at `address` of `ids` (broadcast; replies come in `ids` order).
-pub fn encode_sync_read(
-    buf: &mut [u8],
-    address: u16,
-    length: u16,
-    ids: &[u8],
-) -> Result<usize, Error> {
-    Instruction::SyncRead {
-        address,
-        length,
-        ids,
-    }
-    .emit(BROADCAST_ID, buf)
-}
-
-/// Sync write `data_len` bytes at `address` to each `(id, data)`; every `data` must have
-/// `data_len` bytes ([`Error::DataLength`] otherwise).
-#[inline]
-pub fn encode_sync_write(
-    buf: &mut [u8],
-    address: u16,
-    data_len: u16,
-    blocks: &[(u8, &[u8])],
-) -> Result<usize, Error> {
-    let mut w = PacketWriter::start(buf, BROADCAST_ID, code::SYNC_WRITE)?;
-    w.push_u16(address)?;
-    w.push_u16(data_len)?;
-    for &(id, data) in blocks {
-        if data.len() != usize::from(data_len) {
-            return Err(Error::DataLength {
-                id,
-                expected: usize::from(data_len),
-                got: data.len(),
-            });
-        }
-        w.push(id)?;
-        w.push_slice(data)?;
-    }
-    w.finish()
-}
-
-/// Sync write one 4-byte value per servo (goal positions, profile velocities): a control loop's
-/// per-tick packet, without building slices.
-#[inline]
-pub fn encode_sync_write_u32(
-    buf: &mut [u8],
-    address: u16,
-    values: &[(u8, u32)],
-) -> Result<usize, Error> {
-    let mut w = PacketWriter::start(buf, BROADCAST_ID, code::SYNC_WRITE)?;
-    w.push_u16(address)?;
-    w.push_u16(4)?;
-    for &(id, v) in values {
-        w.push(id)?;
-        w.push_slice(&v.to_le_bytes())?;
-    }
-    w.finish()
-}
-
-/// Bulk read the given ranges (broadcast; replies come in entry order).
-pub fn encode_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Result<usize, Error> {
-    encode_bulk_read_as(buf, code::BULK_READ, entries)
-}
-
-/// Fast bulk read the given ranges (one combined reply).
-pub fn encode_fast_bulk_read(buf: &mut [u8], entries: &[BulkReadEntry]) -> Result<usize, Error> {
-    encode_bulk_read_as(buf, code::FAST_BULK_READ, entries)
-}
-
-fn encode_bulk_read_as(
-    buf: &mut [u8],
-    instruction: u8,
-    entries: &[BulkReadEntry],
-) -> Result<usize, Error> {
-    let mut w = PacketWriter::start(buf, BROADCAST_ID, instruction)?;
-    for e in entries {
-        w.push(e.id)?;
-        w.push_u16(e.address)?;
-        w.push_u16(e.length)?;
-    }
-    w.finish()
-}
-
-/// Bulk write `(id, address, data)` entries.
-pub fn encode_bulk_write(buf: &mut [u8], entries: &[(u8, u16, &[u8])]) -> Result<usize, Error> {
-    let mut w = PacketWriter::start(buf, BROADCAST_ID, code::BULK_WRITE)?;
-    for &(id, address, data) in entries {
-        let n = u16::try_from(data.len()).map_err(|_| Error::TooLong {
-            length: data.len(),
-            max: u16::MAX as usize,
-        })?;
-        w.push(id)?;
-        w.push_u16(address)?;
-        w.push_u16(n)?;
-        w.push_slice(data)?;
-    }
-    w.finish()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::packet::BROADCAST_ID;
 
     #[test]
-    fn sync_write_checks_each_length() {
-        let mut b = [0u8; 64];
-        let e = encode_sync_write(&mut b, 116, 4, &[(1, &[0, 0, 0, 0]), (2, &[0, 0])]);
+    fn views_check_their_parts() {
+        let e = [
+            SyncWriteEntry {
+                id: 1,
+                data: &[0, 0, 0, 0],
+            },
+            SyncWriteEntry {
+                id: 2,
+                data: &[0, 0],
+            },
+        ];
         assert_eq!(
-            e,
+            SyncWrite::new(116, 4, &e),
             Err(Error::DataLength {
                 id: 2,
                 expected: 4,
                 got: 2
             })
         );
+        assert!(matches!(
+            SyncWrite::new(116, 4, &[]),
+            Err(Error::BadParams { .. })
+        ));
+        assert!(matches!(BulkRead::new(&[]), Err(Error::BadParams { .. })));
+        assert!(matches!(BulkWrite::new(&[]), Err(Error::BadParams { .. })));
+        let mut scratch = [0u8; 4];
+        assert_eq!(
+            SyncWrite::from_values(116, &[(1, 7i32)], &mut scratch),
+            Err(Error::BufferTooSmall { needed: 5 })
+        );
     }
 
+    /// Values packed by `from_values` and the same bytes given as entries make one packet.
     #[test]
-    fn both_sync_write_encoders_agree() {
-        let (mut a, mut b) = ([0u8; 64], [0u8; 64]);
-        let v = [(1u8, 0xFFFF_FDFFu32), (2, 7)];
-        let na = encode_sync_write_u32(&mut a, 116, &v).unwrap();
-        let d: [[u8; 4]; 2] = [v[0].1.to_le_bytes(), v[1].1.to_le_bytes()];
-        let nb = encode_sync_write(&mut b, 116, 4, &[(1, &d[0]), (2, &d[1])]).unwrap();
+    fn typed_values_and_entries_emit_the_same_packet() {
+        let (mut a, mut b, mut scratch) = ([0u8; 64], [0u8; 64], [0u8; 64]);
+        let v = [(1u8, -131_073i32), (2, 7)];
+        let typed = SyncWrite::from_values(116, &v, &mut scratch).unwrap();
+        let na = Instruction::SyncWrite(typed)
+            .emit(BROADCAST_ID, &mut a)
+            .unwrap();
+        let d = [v[0].1.to_le_bytes(), v[1].1.to_le_bytes()];
+        let e = [
+            SyncWriteEntry { id: 1, data: &d[0] },
+            SyncWriteEntry { id: 2, data: &d[1] },
+        ];
+        let parts = SyncWrite::new(116, 4, &e).unwrap();
+        assert_eq!(typed, parts);
+        let nb = Instruction::SyncWrite(parts)
+            .emit(BROADCAST_ID, &mut b)
+            .unwrap();
         assert_eq!(&a[..na], &b[..nb]);
+        // -131073 is FF FD FF FF: stuffed once.
+        assert_eq!(na, timing::sync_write_len(2, 4) + 1);
     }
 
     #[test]

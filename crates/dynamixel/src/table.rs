@@ -1,13 +1,44 @@
-//! The MX-64(2.0) control table as typed registers, its units, and the hardware error bits.
+//! Control tables as typed registers, their units, the models that share one layout, and the
+//! hardware error bits.
 //!
-//! Angles follow the convention of the whole project: radians, with tick 2048 (the middle of a
-//! turn) at 0 rad, positive in the servo's positive (counter-clockwise) direction.
+//! A [`Register<T>`] knows its address, its size (from `T`, the integer it holds on the wire),
+//! its access, its range and its unit, so a read returns a `T` and a write of the wrong size does
+//! not compile; [`Register::to_si`] / [`Register::from_si`] convert to and from SI units with the
+//! model's own unit (the current unit differs between models, say). The untyped
+//! [`Register`] (`Register<Untyped>`) is what a table lists and a tool looks up by name.
+//!
+//! The X-series and the MX(2.0) firmware share one control table layout:
+//! [`x_series_layout!`](crate::x_series_layout) describes it once, and each model is data (a [`Model`]) laid out by it: [`mx64`] for the MX-64(2.0) and
+//! [`xm430`] for the XM430-W350 (docs/reference.md, *MX-64(2.0) control table*). Both have the
+//! same addresses, sizes and access; they differ in model number, current unit, limits and a few
+//! factory defaults.
+//!
+//! Angles follow one convention: radians, with tick 2048 (the middle of a turn) at 0 rad,
+//! positive in the servo's positive (counter-clockwise) direction (docs/reference.md, *Units*).
+//!
+//! ```
+//! use dynamixel::table::{mx64, xm430};
+//!
+//! // A typed register: Present Position is an i32 on the wire, in radians once converted.
+//! let p = mx64::PRESENT_POSITION.get(&3072i32.to_le_bytes()).unwrap();
+//! assert!((mx64::PRESENT_POSITION.to_si(p) - core::f64::consts::FRAC_PI_2).abs() < 1e-12);
+//! // The same address on another model, with that model's current unit.
+//! assert_eq!(xm430::PRESENT_CURRENT.address, mx64::PRESENT_CURRENT.address);
+//! assert_eq!(xm430::PRESENT_CURRENT.to_si(100), 100.0 * 0.00269);
+//! assert_eq!(mx64::TABLE.by_name("goal_position").unwrap().address, 116);
+//! ```
 
 use core::f64::consts::PI;
 use core::fmt;
+use core::marker::PhantomData;
+
+#[macro_use]
+mod layout;
 
 /// The model number an MX-64(2.0) answers a ping with.
-pub const MX64_MODEL: u16 = 311;
+pub const MX64_MODEL: u16 = mx64::MODEL.number;
+/// The model number an XM430-W350 answers a ping with.
+pub const XM430_W350_MODEL: u16 = xm430::MODEL.number;
 /// Bytes of the control table: addresses 0..=661 (the last indirect data byte).
 pub const TABLE_LEN: usize = 662;
 /// Ticks per revolution.
@@ -53,6 +84,14 @@ impl Range {
         }
     }
 
+    /// The smallest value a write may carry.
+    pub fn min(&self) -> i64 {
+        match *self {
+            Range::Span(lo, _) => lo,
+            Range::OneOf(set) => set.iter().copied().min().unwrap_or(0),
+        }
+    }
+
     /// The largest value a write may carry.
     pub fn max(&self) -> i64 {
         match *self {
@@ -62,9 +101,144 @@ impl Range {
     }
 }
 
-/// One register of the control table.
+mod sealed {
+    pub trait Sealed {}
+}
+
+/// The integer a register holds on the wire (little-endian): its size and sign are the
+/// register's, so a [`Register<T>`] cannot be read into or written from a value of another
+/// size. Implemented for `u8`, `u16`, `i16`, `u32` and `i32`, the shapes control tables use.
+pub trait WireValue: Copy + PartialEq + fmt::Debug + sealed::Sealed {
+    /// Bytes on the wire.
+    const SIZE: usize;
+    /// Two's complement.
+    const SIGNED: bool;
+    /// Write the little-endian bytes into `out[..SIZE]` (which must hold them).
+    fn write_le(self, out: &mut [u8]);
+    /// The value from the first `SIZE` bytes of `bytes`, if there are that many.
+    fn read_le(bytes: &[u8]) -> Option<Self>;
+    /// Widened without loss.
+    fn to_i64(self) -> i64;
+    /// Narrowed from a value checked to fit (by a register's range).
+    fn from_i64(v: i64) -> Self;
+}
+
+macro_rules! wire_value {
+    ($($t:ty),*) => {$(
+        impl sealed::Sealed for $t {}
+        impl WireValue for $t {
+            const SIZE: usize = core::mem::size_of::<$t>();
+            const SIGNED: bool = <$t>::MIN != 0;
+            #[inline]
+            fn write_le(self, out: &mut [u8]) {
+                out[..Self::SIZE].copy_from_slice(&self.to_le_bytes());
+            }
+            #[inline]
+            fn read_le(bytes: &[u8]) -> Option<Self> {
+                Some(<$t>::from_le_bytes(bytes.get(..Self::SIZE)?.try_into().ok()?))
+            }
+            #[inline]
+            fn to_i64(self) -> i64 {
+                i64::from(self)
+            }
+            #[inline]
+            fn from_i64(v: i64) -> Self {
+                v as $t
+            }
+        }
+    )*};
+}
+wire_value!(u8, u16, i16, u32, i32);
+
+/// The value type of a register known only at run time (from its `size` and `signed`): the
+/// registers a [`ControlTable`] lists, that a tool looks up by name, are `Register<Untyped>`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Register {
+pub enum Untyped {}
+
+/// A raw unit and its SI equivalent: `si = (raw - zero) * per_unit`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unit {
+    /// What the SI value is, for messages ("angle (rad)").
+    pub quantity: &'static str,
+    /// SI units per raw unit.
+    pub per_unit: f64,
+    /// The raw value that is SI zero (tick 2048 for positions).
+    pub zero: i64,
+}
+
+impl Unit {
+    /// A count or a code: the raw value is the value.
+    pub const NONE: Unit = Unit::new("value", 1.0, 0);
+    /// A position: 4096 ticks per turn, tick 2048 = 0 rad.
+    pub const POSITION: Unit = Unit::new("angle (rad)", RAD_PER_TICK, CENTER_TICK as i64);
+    /// An angle offset (homing offset): ticks, 0 = 0 rad.
+    pub const ANGLE: Unit = Unit::new("angle (rad)", RAD_PER_TICK, 0);
+    /// A velocity: 0.229 rpm.
+    pub const VELOCITY: Unit = Unit::new("velocity (rad/s)", RAD_S_PER_VELOCITY_UNIT, 0);
+    /// An acceleration: 214.577 rev/min^2.
+    pub const ACCELERATION: Unit =
+        Unit::new("acceleration (rad/s^2)", RAD_S2_PER_ACCELERATION_UNIT, 0);
+    /// A voltage: 0.1 V.
+    pub const VOLTAGE: Unit = Unit::new("voltage (V)", VOLT_PER_VOLTAGE_UNIT, 0);
+    /// A temperature: 1 degree Celsius.
+    pub const TEMPERATURE: Unit = Unit::new("temperature (C)", 1.0, 0);
+    /// A PWM duty cycle: 885 = 100 %, as a fraction.
+    pub const PWM: Unit = Unit::new("duty cycle", 1.0 / PWM_FULL, 0);
+    /// The return delay: 2 us, in seconds.
+    pub const RETURN_DELAY: Unit = Unit::new("time (s)", 2e-6, 0);
+    /// The bus watchdog: 20 ms, in seconds.
+    pub const WATCHDOG: Unit = Unit::new("time (s)", 0.02, 0);
+    /// The realtime tick: 1 ms, in seconds.
+    pub const MILLISECOND: Unit = Unit::new("time (s)", 1e-3, 0);
+
+    /// A unit of `per_unit` SI units per raw unit, SI zero at `zero`.
+    pub const fn new(quantity: &'static str, per_unit: f64, zero: i64) -> Unit {
+        Unit {
+            quantity,
+            per_unit,
+            zero,
+        }
+    }
+
+    /// A current unit of `ampere` amperes (model dependent: 3.36 mA on an MX-64(2.0)).
+    pub const fn current(ampere: f64) -> Unit {
+        Unit::new("current (A)", ampere, 0)
+    }
+
+    /// The SI value of `raw`.
+    pub fn to_si(&self, raw: i64) -> f64 {
+        (raw - self.zero) as f64 * self.per_unit
+    }
+
+    /// The nearest raw value to `si` (half away from zero), within `min..=max`.
+    pub fn to_raw(&self, si: f64, min: i64, max: i64) -> Result<i64, UnitError> {
+        let x = si / self.per_unit + self.zero as f64;
+        let err = UnitError {
+            quantity: self.quantity,
+            value: si,
+            min: self.to_si(min),
+            max: self.to_si(max),
+        };
+        if !x.is_finite() {
+            return Err(err);
+        }
+        // Round half away from zero without libm.
+        let r = if x >= 0.0 {
+            (x + 0.5) as i64
+        } else {
+            -((-x + 0.5) as i64)
+        };
+        if r < min || r > max {
+            return Err(err);
+        }
+        Ok(r)
+    }
+}
+
+/// One register of a control table, holding a `T` on the wire ([`WireValue`]), or known only at
+/// run time ([`Untyped`], the default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Register<T = Untyped> {
     /// The e-manual's name.
     pub name: &'static str,
     /// First byte.
@@ -82,10 +256,61 @@ pub struct Register {
     pub range: Range,
     /// Factory default.
     pub default: i64,
+    /// What one raw unit is in SI units.
+    pub unit: Unit,
+    value: PhantomData<fn() -> T>,
 }
 
-impl Register {
-    /// Decode this register's value from the bytes at its address.
+impl<T: WireValue> Register<T> {
+    /// A register holding a `T` at `address`: size and sign come from `T`, the area from the
+    /// address.
+    pub const fn new(
+        name: &'static str,
+        address: u16,
+        access: Access,
+        range: Range,
+        default: i64,
+        unit: Unit,
+    ) -> Self {
+        let area = if address < RAM_START {
+            Area::Eeprom
+        } else {
+            Area::Ram
+        };
+        Register {
+            name,
+            address,
+            size: T::SIZE as u8,
+            area,
+            access,
+            signed: T::SIGNED,
+            range,
+            default,
+            unit,
+            value: PhantomData,
+        }
+    }
+
+    /// The value from the bytes at this register's address (`None` when too short).
+    pub fn get(&self, bytes: &[u8]) -> Option<T> {
+        T::read_le(bytes)
+    }
+
+    /// The value in SI units ([`Register::unit`]).
+    pub fn to_si(&self, value: T) -> f64 {
+        self.unit.to_si(value.to_i64())
+    }
+
+    /// The value nearest `si` (SI units), within the register's range.
+    pub fn from_si(&self, si: f64) -> Result<T, UnitError> {
+        self.unit
+            .to_raw(si, self.range.min(), self.range.max())
+            .map(T::from_i64)
+    }
+}
+
+impl<T> Register<T> {
+    /// Decode this register's value from the bytes at its address, whatever its type.
     pub fn decode(&self, bytes: &[u8]) -> Option<i64> {
         let b = bytes.get(..usize::from(self.size))?;
         let mut raw = [0u8; 8];
@@ -108,31 +333,94 @@ impl Register {
     pub const fn end(&self) -> u16 {
         self.address + self.size as u16
     }
+
+    /// The same register without its value type, as a table lists it.
+    pub const fn erase(self) -> Register {
+        Register {
+            name: self.name,
+            address: self.address,
+            size: self.size,
+            area: self.area,
+            access: self.access,
+            signed: self.signed,
+            range: self.range,
+            default: self.default,
+            unit: self.unit,
+            value: PhantomData,
+        }
+    }
 }
 
-const fn reg(
-    name: &'static str,
-    address: u16,
-    size: u8,
-    access: Access,
-    signed: bool,
-    range: Range,
-    default: i64,
-) -> Register {
-    let area = if address < RAM_START {
-        Area::Eeprom
-    } else {
-        Area::Ram
-    };
-    Register {
-        name,
-        address,
-        size,
-        area,
-        access,
-        signed,
-        range,
-        default,
+/// What distinguishes one model of the shared layout from another: its identity, its current
+/// unit, the limits and factory defaults that differ, and the motor's datasheet figures (which
+/// the simulator drives).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Model {
+    /// The model's name.
+    pub name: &'static str,
+    /// The model number a ping returns.
+    pub number: u16,
+    /// The firmware version the simulated servo reports (a real one reports its own).
+    pub firmware: u8,
+    /// Amperes per current unit.
+    pub ampere_per_current_unit: f64,
+    /// The largest Current Limit, also its factory value (current units).
+    pub current_limit: i64,
+    /// The factory Velocity Limit (0.229 rpm).
+    pub velocity_limit: i64,
+    /// The factory Position P Gain.
+    pub position_p_gain: i64,
+    /// Torque at full PWM and zero speed at 12 V (N m).
+    pub stall_torque: f64,
+    /// Current at stall at 12 V (A).
+    pub stall_current: f64,
+    /// Speed at full PWM and no load at 12 V (rpm).
+    pub no_load_rpm: f64,
+}
+
+/// A model's control table: the model and every named register, by address.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlTable {
+    /// The model.
+    pub model: Model,
+    /// Every named register, by address. The indirect addresses and data (168-251, 578-661)
+    /// are plain read-write bytes; see [`ControlTable::is_indirect`].
+    pub registers: &'static [Register],
+}
+
+impl ControlTable {
+    /// The register that holds byte `address`, if any.
+    pub fn register_at(&self, address: u16) -> Option<&'static Register> {
+        self.registers
+            .iter()
+            .find(|r| (r.address..r.end()).contains(&address))
+    }
+
+    /// The register whose name matches `name` (case-insensitive, spaces, dashes or
+    /// underscores).
+    pub fn by_name(&self, name: &str) -> Option<&'static Register> {
+        let norm = |c: char| {
+            if c == '_' || c == '-' {
+                ' '
+            } else {
+                c.to_ascii_lowercase()
+            }
+        };
+        self.registers.iter().find(|r| {
+            r.name.len() == name.len() && r.name.chars().map(norm).eq(name.chars().map(norm))
+        })
+    }
+
+    /// True for the indirect address and data areas (plain read-write bytes).
+    pub const fn is_indirect(address: u16) -> bool {
+        matches!(address, 168..=251 | 578..=661)
+    }
+
+    /// The table whose model answers a ping with `number`, among the models this crate knows.
+    pub fn for_model(number: u16) -> Option<&'static ControlTable> {
+        [&mx64::TABLE, &xm430::TABLE]
+            .into_iter()
+            .find(|t| t.model.number == number)
     }
 }
 
@@ -160,317 +448,44 @@ pub mod drive_mode {
     pub const TIME_BASED: i64 = 1 << 2;
 }
 
-use Access::{Read as R, ReadWrite as RW};
-use Range::Span;
-
-/// Registers of the MX-64(2.0), by name.
+/// The MX-64(2.0) (ROBOTIS e-manual *MX-64T/R/AR (2.0)*; docs/reference.md, *MX-64(2.0) control
+/// table*).
 pub mod mx64 {
-    use super::*;
-    /// Model number (311).
-    pub const MODEL_NUMBER: Register = reg("Model Number", 0, 2, R, false, Span(0, 65535), 311);
-    /// Model information.
-    pub const MODEL_INFORMATION: Register = reg(
-        "Model Information",
-        2,
-        4,
-        R,
-        false,
-        Span(0, u32::MAX as i64),
-        0,
-    );
-    /// Firmware version.
-    pub const FIRMWARE_VERSION: Register =
-        reg("Firmware Version", 6, 1, R, false, Span(0, 255), 0x29);
-    /// ID.
-    pub const ID: Register = reg("ID", 7, 1, RW, false, Span(0, 252), 1);
-    /// Baud rate: the index of the rate in [`crate::timing::BAUD_RATES`] (factory 57600).
-    pub const BAUD_RATE: Register = reg(
-        "Baud Rate",
-        8,
-        1,
-        RW,
-        false,
-        Span(0, crate::timing::BAUD_RATES.len() as i64 - 1),
-        1,
-    );
-    /// Return delay, in units of [`crate::timing::RETURN_DELAY_UNIT`].
-    pub const RETURN_DELAY_TIME: Register =
-        reg("Return Delay Time", 9, 1, RW, false, Span(0, 254), 250);
-    /// Drive mode (bit 0 reverse, bit 2 time-based profile).
-    pub const DRIVE_MODE: Register = reg("Drive Mode", 10, 1, RW, false, Span(0, 5), 0);
-    /// Operating mode.
-    pub const OPERATING_MODE: Register = reg(
-        "Operating Mode",
-        11,
-        1,
-        RW,
-        false,
-        Range::OneOf(&[
-            operating_mode::CURRENT,
-            operating_mode::VELOCITY,
-            operating_mode::POSITION,
-            operating_mode::EXTENDED_POSITION,
-            operating_mode::CURRENT_BASED_POSITION,
-            operating_mode::PWM,
-        ]),
-        operating_mode::POSITION,
-    );
-    /// Secondary (shadow) ID, 255 = off.
-    pub const SECONDARY_ID: Register = reg("Secondary ID", 12, 1, RW, false, Span(0, 255), 255);
-    /// Protocol type.
-    pub const PROTOCOL_TYPE: Register = reg("Protocol Type", 13, 1, RW, false, Span(1, 2), 2);
-    /// Homing offset, ticks.
-    pub const HOMING_OFFSET: Register = reg(
-        "Homing Offset",
-        20,
-        4,
-        RW,
-        true,
-        Span(-1_044_479, 1_044_479),
-        0,
-    );
-    /// Moving threshold, 0.229 rpm.
-    pub const MOVING_THRESHOLD: Register =
-        reg("Moving Threshold", 24, 4, RW, false, Span(0, 1023), 10);
-    /// Temperature limit, C.
-    pub const TEMPERATURE_LIMIT: Register =
-        reg("Temperature Limit", 31, 1, RW, false, Span(0, 100), 80);
-    /// Max voltage limit, 0.1 V.
-    pub const MAX_VOLTAGE_LIMIT: Register =
-        reg("Max Voltage Limit", 32, 2, RW, false, Span(95, 160), 160);
-    /// Min voltage limit, 0.1 V.
-    pub const MIN_VOLTAGE_LIMIT: Register =
-        reg("Min Voltage Limit", 34, 2, RW, false, Span(95, 160), 95);
-    /// PWM limit (885 = 100 %).
-    pub const PWM_LIMIT: Register = reg("PWM Limit", 36, 2, RW, false, Span(0, 885), 885);
-    /// Current limit, 3.36 mA.
-    pub const CURRENT_LIMIT: Register = reg("Current Limit", 38, 2, RW, false, Span(0, 1941), 1941);
-    /// Acceleration limit, 214.577 rev/min^2.
-    pub const ACCELERATION_LIMIT: Register = reg(
-        "Acceleration Limit",
-        40,
-        4,
-        RW,
-        false,
-        Span(0, 32767),
-        32767,
-    );
-    /// Velocity limit, 0.229 rpm.
-    pub const VELOCITY_LIMIT: Register =
-        reg("Velocity Limit", 44, 4, RW, false, Span(0, 1023), 435);
-    /// Max position limit, ticks.
-    pub const MAX_POSITION_LIMIT: Register =
-        reg("Max Position Limit", 48, 4, RW, false, Span(0, 4095), 4095);
-    /// Min position limit, ticks.
-    pub const MIN_POSITION_LIMIT: Register =
-        reg("Min Position Limit", 52, 4, RW, false, Span(0, 4095), 0);
-    /// Which hardware errors turn torque off.
-    pub const SHUTDOWN: Register = reg("Shutdown", 63, 1, RW, false, Span(0, 255), 0x34);
-    /// Torque enable.
-    pub const TORQUE_ENABLE: Register = reg("Torque Enable", 64, 1, RW, false, Span(0, 1), 0);
-    /// LED.
-    pub const LED: Register = reg("LED", 65, 1, RW, false, Span(0, 1), 0);
-    /// Status return level (0 ping only, 1 ping + read, 2 all).
-    pub const STATUS_RETURN_LEVEL: Register =
-        reg("Status Return Level", 68, 1, RW, false, Span(0, 2), 2);
-    /// A reg write waits for action.
-    pub const REGISTERED_INSTRUCTION: Register =
-        reg("Registered Instruction", 69, 1, R, false, Span(0, 1), 0);
-    /// Hardware error bits ([`HardwareError`]).
-    pub const HARDWARE_ERROR_STATUS: Register =
-        reg("Hardware Error Status", 70, 1, R, false, Span(0, 255), 0);
-    /// Velocity I gain.
-    pub const VELOCITY_I_GAIN: Register =
-        reg("Velocity I Gain", 76, 2, RW, false, Span(0, 16383), 1920);
-    /// Velocity P gain.
-    pub const VELOCITY_P_GAIN: Register =
-        reg("Velocity P Gain", 78, 2, RW, false, Span(0, 16383), 100);
-    /// Position D gain.
-    pub const POSITION_D_GAIN: Register =
-        reg("Position D Gain", 80, 2, RW, false, Span(0, 16383), 0);
-    /// Position I gain.
-    pub const POSITION_I_GAIN: Register =
-        reg("Position I Gain", 82, 2, RW, false, Span(0, 16383), 0);
-    /// Position P gain.
-    pub const POSITION_P_GAIN: Register =
-        reg("Position P Gain", 84, 2, RW, false, Span(0, 16383), 850);
-    /// Feedforward 2nd gain.
-    pub const FEEDFORWARD_2ND_GAIN: Register =
-        reg("Feedforward 2nd Gain", 88, 2, RW, false, Span(0, 16383), 0);
-    /// Feedforward 1st gain.
-    pub const FEEDFORWARD_1ST_GAIN: Register =
-        reg("Feedforward 1st Gain", 90, 2, RW, false, Span(0, 16383), 0);
-    /// Bus watchdog, 20 ms units (0 off; reads 255 after it expired).
-    pub const BUS_WATCHDOG: Register = reg("Bus Watchdog", 98, 1, RW, false, Span(0, 127), 0);
-    /// Goal PWM.
-    pub const GOAL_PWM: Register = reg("Goal PWM", 100, 2, RW, true, Span(-885, 885), 885);
-    /// Goal current, 3.36 mA.
-    pub const GOAL_CURRENT: Register =
-        reg("Goal Current", 102, 2, RW, true, Span(-1941, 1941), 1941);
-    /// Goal velocity, 0.229 rpm.
-    pub const GOAL_VELOCITY: Register =
-        reg("Goal Velocity", 104, 4, RW, true, Span(-1023, 1023), 0);
-    /// Profile acceleration, 214.577 rev/min^2 (ms when time-based).
-    pub const PROFILE_ACCELERATION: Register =
-        reg("Profile Acceleration", 108, 4, RW, false, Span(0, 32767), 0);
-    /// Profile velocity, 0.229 rpm (ms when time-based); 0 = no profile.
-    pub const PROFILE_VELOCITY: Register =
-        reg("Profile Velocity", 112, 4, RW, false, Span(0, 32767), 0);
-    /// Goal position, ticks.
-    pub const GOAL_POSITION: Register = reg(
-        "Goal Position",
-        116,
-        4,
-        RW,
-        true,
-        Span(-1_048_575, 1_048_575),
-        0,
-    );
-    /// Realtime tick, ms, wraps at 32767.
-    pub const REALTIME_TICK: Register = reg("Realtime Tick", 120, 2, R, false, Span(0, 32767), 0);
-    /// 1 while moving.
-    pub const MOVING: Register = reg("Moving", 122, 1, R, false, Span(0, 1), 0);
-    /// Moving status bits.
-    pub const MOVING_STATUS: Register = reg("Moving Status", 123, 1, R, false, Span(0, 255), 0);
-    /// Present PWM.
-    pub const PRESENT_PWM: Register = reg("Present PWM", 124, 2, R, true, Span(-885, 885), 0);
-    /// Present current, 3.36 mA.
-    pub const PRESENT_CURRENT: Register =
-        reg("Present Current", 126, 2, R, true, Span(-32768, 32767), 0);
-    /// Present velocity, 0.229 rpm.
-    pub const PRESENT_VELOCITY: Register = reg(
-        "Present Velocity",
-        128,
-        4,
-        R,
-        true,
-        Span(i32::MIN as i64, i32::MAX as i64),
-        0,
-    );
-    /// Present position, ticks.
-    pub const PRESENT_POSITION: Register = reg(
-        "Present Position",
-        132,
-        4,
-        R,
-        true,
-        Span(i32::MIN as i64, i32::MAX as i64),
-        0,
-    );
-    /// The profile's velocity now, 0.229 rpm.
-    pub const VELOCITY_TRAJECTORY: Register = reg(
-        "Velocity Trajectory",
-        136,
-        4,
-        R,
-        true,
-        Span(i32::MIN as i64, i32::MAX as i64),
-        0,
-    );
-    /// The profile's position now, ticks.
-    pub const POSITION_TRAJECTORY: Register = reg(
-        "Position Trajectory",
-        140,
-        4,
-        R,
-        true,
-        Span(i32::MIN as i64, i32::MAX as i64),
-        0,
-    );
-    /// Input voltage, 0.1 V.
-    pub const PRESENT_INPUT_VOLTAGE: Register = reg(
-        "Present Input Voltage",
-        144,
-        2,
-        R,
-        false,
-        Span(0, 65535),
-        120,
-    );
-    /// Temperature, C.
-    pub const PRESENT_TEMPERATURE: Register =
-        reg("Present Temperature", 146, 1, R, false, Span(0, 255), 30);
+    use super::Model;
+    /// The MX-64(2.0)'s figures.
+    pub const MODEL: Model = Model {
+        name: "MX-64(2.0)",
+        number: 311,
+        firmware: 0x29,
+        ampere_per_current_unit: 0.00336,
+        current_limit: 1941,
+        velocity_limit: 435,
+        position_p_gain: 850,
+        stall_torque: 6.0,
+        stall_current: 4.1,
+        no_load_rpm: 63.0,
+    };
+    x_series_layout!();
+}
 
-    /// Every named register, by address. Indirect addresses and data (168-251, 578-661) are
-    /// plain read-write bytes; see [`is_indirect`].
-    pub const ALL: &[Register] = &[
-        MODEL_NUMBER,
-        MODEL_INFORMATION,
-        FIRMWARE_VERSION,
-        ID,
-        BAUD_RATE,
-        RETURN_DELAY_TIME,
-        DRIVE_MODE,
-        OPERATING_MODE,
-        SECONDARY_ID,
-        PROTOCOL_TYPE,
-        HOMING_OFFSET,
-        MOVING_THRESHOLD,
-        TEMPERATURE_LIMIT,
-        MAX_VOLTAGE_LIMIT,
-        MIN_VOLTAGE_LIMIT,
-        PWM_LIMIT,
-        CURRENT_LIMIT,
-        ACCELERATION_LIMIT,
-        VELOCITY_LIMIT,
-        MAX_POSITION_LIMIT,
-        MIN_POSITION_LIMIT,
-        SHUTDOWN,
-        TORQUE_ENABLE,
-        LED,
-        STATUS_RETURN_LEVEL,
-        REGISTERED_INSTRUCTION,
-        HARDWARE_ERROR_STATUS,
-        VELOCITY_I_GAIN,
-        VELOCITY_P_GAIN,
-        POSITION_D_GAIN,
-        POSITION_I_GAIN,
-        POSITION_P_GAIN,
-        FEEDFORWARD_2ND_GAIN,
-        FEEDFORWARD_1ST_GAIN,
-        BUS_WATCHDOG,
-        GOAL_PWM,
-        GOAL_CURRENT,
-        GOAL_VELOCITY,
-        PROFILE_ACCELERATION,
-        PROFILE_VELOCITY,
-        GOAL_POSITION,
-        REALTIME_TICK,
-        MOVING,
-        MOVING_STATUS,
-        PRESENT_PWM,
-        PRESENT_CURRENT,
-        PRESENT_VELOCITY,
-        PRESENT_POSITION,
-        VELOCITY_TRAJECTORY,
-        POSITION_TRAJECTORY,
-        PRESENT_INPUT_VOLTAGE,
-        PRESENT_TEMPERATURE,
-    ];
-
-    /// The register that holds byte `address`, if any.
-    pub fn register_at(address: u16) -> Option<&'static Register> {
-        ALL.iter().find(|r| (r.address..r.end()).contains(&address))
-    }
-
-    /// The register whose name matches `name` (case-insensitive, spaces or underscores).
-    pub fn by_name(name: &str) -> Option<&'static Register> {
-        let norm = |c: char| {
-            if c == '_' || c == '-' {
-                ' '
-            } else {
-                c.to_ascii_lowercase()
-            }
-        };
-        ALL.iter().find(|r| {
-            r.name.len() == name.len() && r.name.chars().map(norm).eq(name.chars().map(norm))
-        })
-    }
-
-    /// True for the indirect address and data areas (plain read-write bytes).
-    pub const fn is_indirect(address: u16) -> bool {
-        matches!(address, 168..=251 | 578..=661)
-    }
+/// The XM430-W350 (ROBOTIS e-manual *XM430-W350*): the X-series layout, a 2.69 mA current unit
+/// and a Current Limit of 1193.
+pub mod xm430 {
+    use super::Model;
+    /// The XM430-W350's figures.
+    pub const MODEL: Model = Model {
+        name: "XM430-W350",
+        number: 1020,
+        firmware: 0x30,
+        ampere_per_current_unit: 0.00269,
+        current_limit: 1193,
+        velocity_limit: 200,
+        position_p_gain: 800,
+        stall_torque: 4.1,
+        stall_current: 2.3,
+        no_load_rpm: 46.0,
+    };
+    x_series_layout!();
 }
 
 /// A physical value that does not fit a register.
@@ -505,115 +520,49 @@ pub const RAD_PER_TICK: f64 = 2.0 * PI / TICKS_PER_REV;
 pub const RAD_S_PER_VELOCITY_UNIT: f64 = 0.229 * 2.0 * PI / 60.0;
 /// rad/s^2 per profile acceleration unit (214.577 rev/min^2).
 pub const RAD_S2_PER_ACCELERATION_UNIT: f64 = 214.577 * 2.0 * PI / 3600.0;
-/// Amperes per current unit (3.36 mA).
-pub const AMPERE_PER_CURRENT_UNIT: f64 = 0.00336;
+/// Amperes per current unit of the MX-64(2.0) (3.36 mA; other models: [`Model`]).
+pub const AMPERE_PER_CURRENT_UNIT: f64 = mx64::MODEL.ampere_per_current_unit;
 /// Volts per voltage unit.
 pub const VOLT_PER_VOLTAGE_UNIT: f64 = 0.1;
+/// The PWM value of a full duty cycle (the PWM Limit's largest value).
+pub const PWM_FULL: f64 = 885.0;
 
-fn to_raw(
-    quantity: &'static str,
-    value: f64,
-    per_unit: f64,
-    offset: f64,
-    min: i64,
-    max: i64,
-) -> Result<i64, UnitError> {
-    let x = value / per_unit + offset;
-    let (lo, hi) = (min as f64, max as f64);
-    let err = UnitError {
-        quantity,
-        value,
-        min: (lo - offset) * per_unit,
-        max: (hi - offset) * per_unit,
-    };
-    if !x.is_finite() {
-        return Err(err);
-    }
-    // Round half away from zero without libm.
-    let r = if x >= 0.0 {
-        (x + 0.5) as i64
-    } else {
-        -((-x + 0.5) as i64)
-    };
-    if r < min || r > max {
-        return Err(err);
-    }
-    Ok(r)
-}
+// The conversions docs/reference.md, *Units* names, as the registers of the MX-64(2.0) do them
+// (position, velocity and acceleration are the same on every model of the layout).
 
 /// Ticks to radians (2048 = 0 rad).
 pub fn ticks_to_rad(ticks: i32) -> f64 {
-    f64::from(ticks - CENTER_TICK) * RAD_PER_TICK
+    mx64::PRESENT_POSITION.to_si(ticks)
 }
 
 /// Radians to the nearest tick (2048 = 0 rad), within the goal position register's range.
 pub fn rad_to_ticks(rad: f64) -> Result<i32, UnitError> {
-    let (lo, hi) = (-1_048_575, 1_048_575);
-    to_raw(
-        "angle (rad)",
-        rad,
-        RAD_PER_TICK,
-        f64::from(CENTER_TICK),
-        lo,
-        hi,
-    )
-    .map(|t| t as i32)
+    mx64::GOAL_POSITION.from_si(rad)
 }
 
 /// Velocity units (0.229 rpm) to rad/s.
 pub fn velocity_to_rad_s(raw: i32) -> f64 {
-    f64::from(raw) * RAD_S_PER_VELOCITY_UNIT
-}
-
-/// rad/s to velocity units (0.229 rpm), within 0..=32767 in magnitude (the profile velocity range).
-pub fn rad_s_to_velocity(rad_s: f64) -> Result<i32, UnitError> {
-    to_raw(
-        "velocity (rad/s)",
-        rad_s,
-        RAD_S_PER_VELOCITY_UNIT,
-        0.0,
-        -32767,
-        32767,
-    )
-    .map(|v| v as i32)
+    mx64::PRESENT_VELOCITY.to_si(raw)
 }
 
 /// Profile acceleration units (214.577 rev/min^2) to rad/s^2.
 pub fn acceleration_to_rad_s2(raw: u32) -> f64 {
-    f64::from(raw) * RAD_S2_PER_ACCELERATION_UNIT
+    mx64::PROFILE_ACCELERATION.to_si(raw)
 }
 
-/// rad/s^2 to profile acceleration units, within 0..=32767.
-pub fn rad_s2_to_acceleration(rad_s2: f64) -> Result<u32, UnitError> {
-    to_raw(
-        "acceleration (rad/s^2)",
-        rad_s2,
-        RAD_S2_PER_ACCELERATION_UNIT,
-        0.0,
-        0,
-        32767,
-    )
-    .map(|v| v as u32)
-}
-
-/// Current units (3.36 mA) to amperes.
+/// MX-64(2.0) current units (3.36 mA) to amperes.
 pub fn current_to_ampere(raw: i16) -> f64 {
-    f64::from(raw) * AMPERE_PER_CURRENT_UNIT
-}
-
-/// Amperes to current units, within the current limit's range (+-1941).
-pub fn ampere_to_current(a: f64) -> Result<i16, UnitError> {
-    to_raw("current (A)", a, AMPERE_PER_CURRENT_UNIT, 0.0, -1941, 1941).map(|v| v as i16)
+    mx64::PRESENT_CURRENT.to_si(raw)
 }
 
 /// Voltage units (0.1 V) to volts.
 pub fn voltage_to_volt(raw: u16) -> f64 {
-    f64::from(raw) * VOLT_PER_VOLTAGE_UNIT
+    mx64::PRESENT_INPUT_VOLTAGE.to_si(raw)
 }
 
 /// Temperature register (C) to degrees Celsius.
 pub fn temperature_to_celsius(raw: u8) -> f64 {
-    f64::from(raw)
+    mx64::PRESENT_TEMPERATURE.to_si(raw)
 }
 
 /// The Hardware Error Status bits (address 70). Only a reboot clears them.
@@ -684,23 +633,73 @@ mod tests {
 
     #[test]
     fn registers_are_sorted_disjoint_and_inside_the_table() {
-        for w in mx64::ALL.windows(2) {
-            assert!(
-                w[0].end() <= w[1].address,
-                "{} overlaps {}",
-                w[0].name,
-                w[1].name
+        for table in [&mx64::TABLE, &xm430::TABLE] {
+            for w in table.registers.windows(2) {
+                assert!(
+                    w[0].end() <= w[1].address,
+                    "{} overlaps {}",
+                    w[0].name,
+                    w[1].name
+                );
+            }
+            let all = table.registers.iter();
+            assert!(all.clone().all(|r| usize::from(r.end()) <= TABLE_LEN));
+            assert!(all
+                .clone()
+                .all(|r| r.range.contains(r.default) || r.access == Access::Read));
+            assert!(all
+                .clone()
+                .all(|r| (r.area == Area::Eeprom) == (r.address < RAM_START)));
+            assert_eq!(
+                table.register_at(118).map(|r| r.name),
+                Some("Goal Position")
+            );
+            assert_eq!(
+                table.by_name("goal_position").map(|r| (r.address, r.size)),
+                Some((116, 4))
             );
         }
-        assert!(mx64::ALL.iter().all(|r| usize::from(r.end()) <= TABLE_LEN));
-        assert!(mx64::ALL
-            .iter()
-            .all(|r| r.range.contains(r.default) || r.access == Access::Read));
+    }
+
+    /// The two models share every address, size and access, and differ where their e-manuals do.
+    #[test]
+    fn the_models_share_the_layout() {
+        assert_eq!(mx64::TABLE.registers.len(), xm430::TABLE.registers.len());
+        for (m, x) in mx64::TABLE.registers.iter().zip(xm430::TABLE.registers) {
+            assert_eq!(
+                (m.name, m.address, m.size, m.access, m.signed),
+                (x.name, x.address, x.size, x.access, x.signed)
+            );
+        }
         assert_eq!(
-            mx64::register_at(118).map(|r| r.name),
-            Some("Goal Position")
+            (mx64::MODEL_NUMBER.default, xm430::MODEL_NUMBER.default),
+            (311, 1020)
         );
-        assert_eq!(mx64::by_name("goal_position"), Some(&mx64::GOAL_POSITION));
+        assert_eq!(xm430::CURRENT_LIMIT.range, Range::Span(0, 1193));
+        assert_eq!(xm430::GOAL_CURRENT.range, Range::Span(-1193, 1193));
+        assert!((xm430::PRESENT_CURRENT.to_si(-1000) + 2.69).abs() < 1e-12);
+        assert_eq!(ControlTable::for_model(1020), Some(&xm430::TABLE));
+        assert_eq!(ControlTable::for_model(311), Some(&mx64::TABLE));
+        assert_eq!(ControlTable::for_model(1), None);
+    }
+
+    #[test]
+    fn typed_registers_have_the_size_of_their_type() {
+        for r in mx64::TABLE.registers {
+            assert!(matches!(r.size, 1 | 2 | 4), "{}", r.name);
+        }
+        const {
+            assert!(mx64::GOAL_POSITION.size == 4 && xm430::PRESENT_CURRENT.size == 2);
+            assert!(mx64::GOAL_POSITION.signed && !mx64::PROFILE_VELOCITY.signed);
+        }
+        assert_eq!(mx64::PRESENT_CURRENT.get(&[0xFF, 0xFF]), Some(-1i16));
+        assert_eq!(mx64::MODEL_NUMBER.get(&[0x37]), None);
+        // Typed and untyped decoding agree.
+        let b = [0xFF, 0xFD, 0xFF, 0xFF];
+        assert_eq!(
+            mx64::PRESENT_VELOCITY.get(&b).map(i64::from),
+            mx64::PRESENT_VELOCITY.erase().decode(&b)
+        );
     }
 
     #[test]
@@ -721,9 +720,15 @@ mod tests {
         assert_eq!(rad_to_ticks(PI / 2.0), Ok(3072));
         assert!(rad_to_ticks(f64::NAN).is_err());
         assert!((velocity_to_rad_s(1) - 0.023_980_83).abs() < 1e-8);
-        assert_eq!(rad_s_to_velocity(3.45), Ok(144));
+        assert_eq!(mx64::PROFILE_VELOCITY.from_si(3.45), Ok(144));
         assert!((current_to_ampere(-1) + 0.00336).abs() < 1e-15);
-        assert_eq!(ampere_to_current(10.0).unwrap_err().max, 1941.0 * 0.00336);
+        assert_eq!(
+            mx64::GOAL_CURRENT.from_si(10.0).unwrap_err().max,
+            1941.0 * 0.00336
+        );
+        assert_eq!(mx64::PROFILE_VELOCITY.from_si(-0.1).unwrap_err().min, 0.0);
+        assert!((mx64::RETURN_DELAY_TIME.to_si(250) - 500e-6).abs() < 1e-15);
+        assert!((mx64::PRESENT_PWM.to_si(-885) + 1.0).abs() < 1e-15);
         assert!(HardwareError(0x24).names().eq(["overheating", "overload"]));
     }
 
@@ -733,8 +738,14 @@ mod tests {
             prop_assert_eq!(rad_to_ticks(ticks_to_rad(t)), Ok(t));
         }
         #[test]
-        fn velocity_round_trip(v in -32767i32..=32767) {
-            prop_assert_eq!(rad_s_to_velocity(velocity_to_rad_s(v)), Ok(v));
+        fn velocity_round_trip(v in -1023i32..=1023) {
+            prop_assert_eq!(mx64::GOAL_VELOCITY.from_si(velocity_to_rad_s(v)), Ok(v));
+        }
+        #[test]
+        fn current_round_trip_on_both_models(i in -1193i16..=1193) {
+            for r in [mx64::GOAL_CURRENT, xm430::GOAL_CURRENT] {
+                prop_assert_eq!(r.from_si(r.to_si(i)), Ok(i));
+            }
         }
     }
 }

@@ -153,7 +153,8 @@ impl Timing {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::instruction::{self, Instruction};
+    use crate::instruction::{BulkWrite, BulkWriteEntry, Instruction, SyncWrite};
+    use crate::packet::BROADCAST_ID;
     use crate::status::{ErrorField, Status};
 
     #[test]
@@ -180,12 +181,35 @@ mod tests {
     #[test]
     fn lengths_are_what_the_encoders_write() {
         let mut b = [0u8; 128];
-        let n = instruction::encode_sync_write_u32(&mut b, 116, &[(1, 1), (2, 2), (3, 3)]).unwrap();
+        let mut scratch = [0u8; 16];
+        let w = SyncWrite::from_values(116, &[(1, 1i32), (2, 2), (3, 3)], &mut scratch).unwrap();
+        let n = Instruction::SyncWrite(w)
+            .emit(BROADCAST_ID, &mut b)
+            .unwrap();
         assert_eq!(n, sync_write_len(3, 4));
-        let n = instruction::encode_sync_read(&mut b, 126, 21, &[1, 2]).unwrap();
+        let n = Instruction::SyncRead {
+            address: 126,
+            length: 21,
+            ids: &[1, 2],
+        }
+        .emit(BROADCAST_ID, &mut b)
+        .unwrap();
         assert_eq!(n, sync_read_len(2));
-        let n =
-            instruction::encode_bulk_write(&mut b, &[(1, 65, &[1]), (2, 116, &[0; 4])]).unwrap();
+        let e = [
+            BulkWriteEntry {
+                id: 1,
+                address: 65,
+                data: &[1],
+            },
+            BulkWriteEntry {
+                id: 2,
+                address: 116,
+                data: &[0; 4],
+            },
+        ];
+        let n = Instruction::BulkWrite(BulkWrite::new(&e).unwrap())
+            .emit(BROADCAST_ID, &mut b)
+            .unwrap();
         assert_eq!(n, bulk_write_len(2, 5));
         let s = Status {
             id: 1,

@@ -9,13 +9,16 @@
 //! [`Bus::reopen`] when it is back.
 
 use crate::decoder::{Decoder, Frame};
-use crate::instruction::{self, BulkReadEntry, Instruction, ResetMode};
+use crate::instruction::{
+    BulkRead, BulkReadEntry, BulkWrite, BulkWriteEntry, Instruction, ResetMode, SyncWrite,
+    SyncWriteEntry,
+};
 use crate::packet::BROADCAST_ID;
 use crate::port::Port;
 #[cfg(feature = "serialport")]
 use crate::serial::{latency_timer, Serial};
 use crate::status::{ErrorNumber, PING_PARAMS_LEN};
-use crate::table::mx64;
+use crate::table::{mx64, Register, WireValue};
 use crate::timing::{self, status_len};
 use std::io;
 #[cfg(feature = "serialport")]
@@ -26,6 +29,8 @@ pub use crate::timing::Timing;
 
 /// Largest packet the transport sends or accepts.
 const BUF_LEN: usize = 1024;
+/// Most servos one sync read addresses: every ID a servo can have.
+const MAX_SERVOS: usize = crate::packet::MAX_ID as usize + 1;
 
 /// Why one servo's reply is missing or unusable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -344,7 +349,7 @@ impl<P: Port> Bus<P> {
 
     /// Ping `id`: model number and firmware (for the broadcast ID use [`Bus::scan`]).
     pub fn ping(&mut self, id: u8) -> Result<PingReply, BusError> {
-        let n = instruction::encode_ping(&mut self.tx, id)?;
+        let n = Instruction::Ping.emit(id, &mut self.tx)?;
         let mut p = [0u8; PING_PARAMS_LEN];
         let (ack, _) = self.transfer(id, n, PING_PARAMS_LEN, &mut p)?;
         Ok(PingReply {
@@ -377,7 +382,7 @@ impl<P: Port> Bus<P> {
 
     /// Broadcast ping, stopping at the first silence longer than `gap`.
     pub fn scan_with_silence(&mut self, gap: Duration) -> Result<Vec<PingReply>, BusError> {
-        let n = instruction::encode_ping(&mut self.tx, BROADCAST_ID)?;
+        let n = Instruction::Ping.emit(BROADCAST_ID, &mut self.tx)?;
         self.send(n)?;
         let mut found = Vec::new();
         loop {
@@ -405,19 +410,21 @@ impl<P: Port> Bus<P> {
         }
     }
 
-    /// Read `out.len()` bytes at `address` of `id` into `out`.
-    pub fn read(&mut self, id: u8, address: u16, out: &mut [u8]) -> Result<Ack, BusError> {
-        let len = u16::try_from(out.len()).map_err(|_| crate::Error::TooLong {
+    /// Read `out.len()` bytes at `address` of `id` into `out` (the raw form of [`Bus::read`],
+    /// for ranges that span registers, or tools that know only an address).
+    pub fn read_bytes(&mut self, id: u8, address: u16, out: &mut [u8]) -> Result<Ack, BusError> {
+        let length = u16::try_from(out.len()).map_err(|_| crate::Error::TooLong {
             length: out.len(),
             max: u16::MAX as usize,
         })?;
-        let n = instruction::encode_read(&mut self.tx, id, address, len)?;
+        let n = Instruction::Read { address, length }.emit(id, &mut self.tx)?;
         self.transfer(id, n, out.len(), out).map(|(a, _)| a)
     }
 
-    /// Write `data` at `address` of `id` and wait for its status.
-    pub fn write(&mut self, id: u8, address: u16, data: &[u8]) -> Result<Ack, BusError> {
-        let n = instruction::encode_write(&mut self.tx, id, address, data)?;
+    /// Write `data` at `address` of `id` and wait for its status (the raw form of
+    /// [`Bus::write`]).
+    pub fn write_bytes(&mut self, id: u8, address: u16, data: &[u8]) -> Result<Ack, BusError> {
+        let n = Instruction::Write { address, data }.emit(id, &mut self.tx)?;
         self.transfer(id, n, 0, &mut []).map(|(a, _)| a)
     }
 
@@ -428,7 +435,7 @@ impl<P: Port> Bus<P> {
         address: u16,
         data: &[u8],
     ) -> Result<(), BusError> {
-        let n = instruction::encode_write(&mut self.tx, id, address, data)?;
+        let n = Instruction::Write { address, data }.emit(id, &mut self.tx)?;
         self.send_only(n)
     }
 
@@ -466,33 +473,37 @@ impl<P: Port> Bus<P> {
         self.transfer(id, n, 0, &mut []).map(|_| ())
     }
 
-    /// Sync write `data_len` bytes at `address` to each `(id, data)`; no reply.
-    pub fn sync_write(
+    /// Send `instruction` to every servo without waiting: for the instructions no servo
+    /// answers (sync write, bulk write). Nothing is discarded first, saving the control loop a
+    /// system call; the next transaction that awaits a reply discards what came in.
+    pub fn broadcast(&mut self, instruction: &Instruction<'_>) -> Result<(), BusError> {
+        let n = instruction.emit(BROADCAST_ID, &mut self.tx)?;
+        self.send_only(n)
+    }
+
+    /// Sync write `length` bytes at `address` to each entry's servo; no reply (the raw form of
+    /// [`Bus::sync_write`]).
+    pub fn sync_write_bytes(
         &mut self,
         address: u16,
-        data_len: u16,
-        blocks: &[(u8, &[u8])],
+        length: u16,
+        entries: &[SyncWriteEntry<'_>],
     ) -> Result<(), BusError> {
-        let n = instruction::encode_sync_write(&mut self.tx, address, data_len, blocks)?;
-        self.send_only(n)
+        self.broadcast(&Instruction::SyncWrite(SyncWrite::new(
+            address, length, entries,
+        )?))
     }
 
-    /// Sync write one 4-byte value per servo (goal positions); no reply, no allocation.
-    pub fn sync_write_u32(&mut self, address: u16, values: &[(u8, u32)]) -> Result<(), BusError> {
-        let n = instruction::encode_sync_write_u32(&mut self.tx, address, values)?;
-        self.send_only(n)
-    }
-
-    /// Bulk write `(id, address, data)` entries; no reply.
-    pub fn bulk_write(&mut self, entries: &[(u8, u16, &[u8])]) -> Result<(), BusError> {
-        let n = instruction::encode_bulk_write(&mut self.tx, entries)?;
-        self.send_only(n)
+    /// Bulk write each entry's data at its address; no reply.
+    pub fn bulk_write(&mut self, entries: &[BulkWriteEntry<'_>]) -> Result<(), BusError> {
+        self.broadcast(&Instruction::BulkWrite(BulkWrite::new(entries)?))
     }
 
     /// Sync read `length` bytes at `address` of `ids`, without allocating: servo `i`'s bytes go
     /// to `data[i*length..(i+1)*length]` and its outcome to `results[i]`. A silent servo costs
-    /// the deadline but the others' replies are kept. Fails only when the port does.
-    pub fn sync_read_into(
+    /// the deadline but the others' replies are kept. Fails only when the port does. The raw
+    /// form of [`Bus::sync_read_into`], for ranges that span registers.
+    pub fn sync_read_bytes_into(
         &mut self,
         address: u16,
         length: u16,
@@ -500,13 +511,18 @@ impl<P: Port> Bus<P> {
         data: &mut [u8],
         results: &mut [Result<Ack, ReplyError>],
     ) -> Result<(), BusError> {
-        let n = instruction::encode_sync_read(&mut self.tx, address, length, ids)?;
+        let n = Instruction::SyncRead {
+            address,
+            length,
+            ids,
+        }
+        .emit(BROADCAST_ID, &mut self.tx)?;
         let per = usize::from(length);
         self.collect(n, ids.iter().map(|&id| (id, per)), data, results)
     }
 
     /// Sync read, returning a result per servo (in `ids` order).
-    pub fn sync_read(
+    pub fn sync_read_bytes(
         &mut self,
         address: u16,
         length: u16,
@@ -515,7 +531,7 @@ impl<P: Port> Bus<P> {
         let per = usize::from(length);
         let mut data = vec![0u8; per * ids.len()];
         let mut results = vec![Err(ReplyError::Timeout(Duration::ZERO)); ids.len()];
-        self.sync_read_into(address, length, ids, &mut data, &mut results)?;
+        self.sync_read_bytes_into(address, length, ids, &mut data, &mut results)?;
         Ok(owned(
             ids.iter().copied(),
             &data,
@@ -532,7 +548,7 @@ impl<P: Port> Bus<P> {
         data: &mut [u8],
         results: &mut [Result<Ack, ReplyError>],
     ) -> Result<(), BusError> {
-        let n = instruction::encode_bulk_read(&mut self.tx, entries)?;
+        let n = Instruction::BulkRead(BulkRead::new(entries)?).emit(BROADCAST_ID, &mut self.tx)?;
         self.collect(
             n,
             entries.iter().map(|e| (e.id, usize::from(e.length))),
@@ -619,6 +635,105 @@ impl<P: Port> Bus<P> {
             }
         }
         Ok(())
+    }
+}
+
+/// Typed register access: the value type, the size and the address come from the
+/// [`Register<T>`], so a read returns a `T` and a write of another type does not compile.
+///
+/// ```
+/// # use dynamixel::{sim::{SimBus, SimServoConfig}, table::mx64, transport::{Bus, Timing}};
+/// let mut bus = Bus::new(SimBus::new(&[SimServoConfig::mx64(1)], 1_000_000), Timing::default());
+/// bus.write(1, mx64::GOAL_POSITION, 3072i32).unwrap();
+/// let goal: i32 = bus.read(1, mx64::GOAL_POSITION).unwrap();
+/// assert_eq!(mx64::GOAL_POSITION.to_si(goal), core::f64::consts::FRAC_PI_2);
+/// ```
+///
+/// Goal Position holds an `i32` (4 bytes); a one-byte value is refused by the compiler:
+///
+/// ```compile_fail
+/// # use dynamixel::{sim::{SimBus, SimServoConfig}, table::mx64, transport::{Bus, Timing}};
+/// let mut bus = Bus::new(SimBus::new(&[SimServoConfig::mx64(1)], 1_000_000), Timing::default());
+/// bus.write(1, mx64::GOAL_POSITION, 1u8).unwrap();
+/// ```
+impl<P: Port> Bus<P> {
+    /// Read register `reg` of `id`.
+    pub fn read<T: WireValue>(&mut self, id: u8, reg: Register<T>) -> Result<T, BusError> {
+        let mut b = [0u8; 4];
+        let b = &mut b[..T::SIZE];
+        self.read_bytes(id, reg.address, b)?;
+        Ok(reg.get(b).expect("a buffer of the register's size"))
+    }
+
+    /// Write `value` to register `reg` of `id` and wait for its status.
+    pub fn write<T: WireValue>(
+        &mut self,
+        id: u8,
+        reg: Register<T>,
+        value: T,
+    ) -> Result<Ack, BusError> {
+        let mut b = [0u8; 4];
+        value.write_le(&mut b);
+        self.write_bytes(id, reg.address, &b[..T::SIZE])
+    }
+
+    /// Sync write one value of register `reg` per servo; no reply, no allocation (a control
+    /// loop's per-tick goals: `bus.sync_write(mx64::GOAL_POSITION, &[(1, 2048), (2, 1024)])`).
+    pub fn sync_write<T: WireValue>(
+        &mut self,
+        reg: Register<T>,
+        values: &[(u8, T)],
+    ) -> Result<(), BusError> {
+        let mut scratch = [0u8; BUF_LEN];
+        let view = SyncWrite::from_values(reg.address, values, &mut scratch)?;
+        self.broadcast(&Instruction::SyncWrite(view))
+    }
+
+    /// Sync read register `reg` of `ids` without allocating: servo `i`'s value or error goes to
+    /// `out[i]` (a silent servo costs the deadline, the others' values are kept). Fails only
+    /// when the port does, or when `out` is shorter than `ids`.
+    pub fn sync_read_into<T: WireValue>(
+        &mut self,
+        reg: Register<T>,
+        ids: &[u8],
+        out: &mut [Result<T, ReplyError>],
+    ) -> Result<(), BusError> {
+        let mut data = [0u8; BUF_LEN];
+        let mut acks = [Ok(Ack::default()); MAX_SERVOS];
+        let (data, acks, out) = match (
+            data.get_mut(..T::SIZE * ids.len()),
+            acks.get_mut(..ids.len()),
+            out.get_mut(..ids.len()),
+        ) {
+            (Some(d), Some(a), Some(o)) => (d, a, o),
+            _ => {
+                let needed = ids.len().max(T::SIZE * ids.len());
+                return Err(crate::Error::BufferTooSmall { needed }.into());
+            }
+        };
+        self.sync_read_bytes_into(reg.address, T::SIZE as u16, ids, data, acks)?;
+        for ((o, ack), d) in out
+            .iter_mut()
+            .zip(acks.iter())
+            .zip(data.chunks_exact(T::SIZE))
+        {
+            *o = ack
+                .as_ref()
+                .map(|_| reg.get(d).expect("a block of the register's size"))
+                .map_err(|e| *e);
+        }
+        Ok(())
+    }
+
+    /// Sync read register `reg` of `ids`, returning a result per servo (in `ids` order).
+    pub fn sync_read<T: WireValue>(
+        &mut self,
+        reg: Register<T>,
+        ids: &[u8],
+    ) -> Result<Vec<Result<T, ReplyError>>, BusError> {
+        let mut out = vec![Err(ReplyError::Timeout(Duration::ZERO)); ids.len()];
+        self.sync_read_into(reg, ids, &mut out)?;
+        Ok(out)
     }
 }
 

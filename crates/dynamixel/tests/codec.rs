@@ -1,7 +1,11 @@
 //! The codec against the golden vectors, round-trip properties and garbage.
 
 use dynamixel::fast_read::{self, FastBlock};
-use dynamixel::instruction::{self, BulkReadEntry};
+use dynamixel::instruction::{
+    BackupOp, BulkRead, BulkReadEntry, BulkWrite, BulkWriteEntry, ResetMode, SyncWrite,
+    SyncWriteEntry,
+};
+use dynamixel::BROADCAST_ID;
 use dynamixel::{Decoder, Error, ErrorField, Instruction, InstructionPacket, Status};
 use proptest::prelude::*;
 
@@ -104,17 +108,38 @@ fn every_vector_decodes_and_re_encodes_byte_for_byte() {
     }
 }
 
+/// Emit `ins` to `id` into a fresh buffer.
+fn emitted(ins: Instruction<'_>, id: u8) -> Vec<u8> {
+    let mut b = vec![0u8; 2 * ins.buffer_len()];
+    let n = ins.emit(id, &mut b).unwrap();
+    b.truncate(n);
+    b
+}
+
 #[test]
-fn typed_encoders_match_the_sdk_vectors() {
+fn views_built_from_parts_match_the_sdk_vectors() {
     let vs = vectors();
     let find = |name: &str| vs.iter().find(|v| v.name == name).unwrap().bytes.clone();
-    let mut b = [0u8; 64];
-    let n =
-        instruction::encode_sync_write_u32(&mut b, 116, &[(1, 2048), (2, 1024), (3, 3072), (4, 0)])
-            .unwrap();
-    assert_eq!(&b[..n], &find("sync write goal position ids 1-4")[..]);
-    let n = instruction::encode_sync_read(&mut b, 132, 4, &[1, 2, 3, 4]).unwrap();
-    assert_eq!(&b[..n], &find("sync read present position ids 1-4")[..]);
+    let mut scratch = [0u8; 32];
+    let goals = SyncWrite::from_values(
+        116,
+        &[(1, 2048i32), (2, 1024), (3, 3072), (4, 0)],
+        &mut scratch,
+    )
+    .unwrap();
+    assert_eq!(
+        emitted(Instruction::SyncWrite(goals), BROADCAST_ID),
+        find("sync write goal position ids 1-4")
+    );
+    let sync_read = Instruction::SyncRead {
+        address: 132,
+        length: 4,
+        ids: &[1, 2, 3, 4],
+    };
+    assert_eq!(
+        emitted(sync_read, BROADCAST_ID),
+        find("sync read present position ids 1-4")
+    );
     let e = [
         BulkReadEntry {
             id: 1,
@@ -127,19 +152,41 @@ fn typed_encoders_match_the_sdk_vectors() {
             length: 1,
         },
     ];
-    let n = instruction::encode_bulk_read(&mut b, &e).unwrap();
-    assert_eq!(&b[..n], &find("bulk read pos id1, hw error id2")[..]);
-    let n =
-        instruction::encode_bulk_write(&mut b, &[(1, 65, &[1]), (2, 116, &2048u32.to_le_bytes())])
-            .unwrap();
-    assert_eq!(&b[..n], &find("bulk write led id1, goal id2")[..]);
-    let n = instruction::encode_write(&mut b, 1, 116, &[0xFF, 0xFF, 0xFF, 0xFD]).unwrap();
     assert_eq!(
-        &b[..n],
-        &find("write id 1, 116 <- FF FF FF FD (stuffed; pattern straddles)")[..]
+        emitted(
+            Instruction::BulkRead(BulkRead::new(&e).unwrap()),
+            BROADCAST_ID
+        ),
+        find("bulk read pos id1, hw error id2")
     );
-    let n = instruction::encode_ping(&mut b, 0xFE).unwrap();
-    assert_eq!(&b[..n], &find("broadcast ping")[..]);
+    let goal = 2048u32.to_le_bytes();
+    let e = [
+        BulkWriteEntry {
+            id: 1,
+            address: 65,
+            data: &[1],
+        },
+        BulkWriteEntry {
+            id: 2,
+            address: 116,
+            data: &goal,
+        },
+    ];
+    assert_eq!(
+        emitted(
+            Instruction::BulkWrite(BulkWrite::new(&e).unwrap()),
+            BROADCAST_ID
+        ),
+        find("bulk write led id1, goal id2")
+    );
+    assert_eq!(
+        encode_write(1, 116, &[0xFF, 0xFF, 0xFF, 0xFD]),
+        find("write id 1, 116 <- FF FF FF FD (stuffed; pattern straddles)")
+    );
+    assert_eq!(
+        emitted(Instruction::Ping, BROADCAST_ID),
+        find("broadcast ping")
+    );
 }
 
 #[test]
@@ -208,10 +255,7 @@ fn rich_byte() -> impl Strategy<Value = u8> {
 }
 
 fn encode_write(id: u8, address: u16, data: &[u8]) -> Vec<u8> {
-    let mut b = vec![0u8; 2 * data.len() + 16];
-    let n = instruction::encode_write(&mut b, id, address, data).unwrap();
-    b.truncate(n);
-    b
+    emitted(Instruction::Write { address, data }, id)
 }
 
 proptest! {
@@ -327,122 +371,251 @@ fn a_million_random_bytes_never_panic_nor_yield_a_bad_crc() {
     assert!(frames.len() < errors / 100, "{} frames", frames.len());
 }
 
-/// An instruction of any kind, built from owned parts.
+/// The parts of an instruction of any kind, owned, so that a strategy can generate them.
 #[derive(Debug, Clone)]
 enum Owned {
+    Ping,
     Read(u16, u16),
+    Write(u16, Vec<u8>),
     RegWrite(u16, Vec<u8>),
+    Action,
+    FactoryReset(ResetMode),
+    Reboot,
+    ClearMultiTurn,
+    ControlTableBackup(BackupOp),
     SyncRead(u16, u16, Vec<u8>),
-    SyncWrite(u16, Vec<(u8, Vec<u8>)>),
+    SyncWrite(u16, u16, Vec<(u8, Vec<u8>)>),
+    FastSyncRead(u16, u16, Vec<u8>),
     BulkRead(Vec<BulkReadEntry>),
     BulkWrite(Vec<(u8, u16, Vec<u8>)>),
+    FastBulkRead(Vec<BulkReadEntry>),
+}
+
+/// The entries a view is built from, borrowed from an [`Owned`].
+struct Parts<'a> {
+    sync_write: Vec<SyncWriteEntry<'a>>,
+    bulk_write: Vec<BulkWriteEntry<'a>>,
+}
+
+impl Owned {
+    fn parts(&self) -> Parts<'_> {
+        Parts {
+            sync_write: match self {
+                Owned::SyncWrite(_, _, b) => b
+                    .iter()
+                    .map(|(id, d)| SyncWriteEntry { id: *id, data: d })
+                    .collect(),
+                _ => Vec::new(),
+            },
+            bulk_write: match self {
+                Owned::BulkWrite(e) => e
+                    .iter()
+                    .map(|(id, address, d)| BulkWriteEntry {
+                        id: *id,
+                        address: *address,
+                        data: d,
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            },
+        }
+    }
+
+    /// The view built from parts, each through its constructor.
+    fn build<'a>(&'a self, parts: &'a Parts<'a>) -> Instruction<'a> {
+        match self {
+            Owned::Ping => Instruction::Ping,
+            Owned::Read(address, length) => Instruction::Read {
+                address: *address,
+                length: *length,
+            },
+            Owned::Write(address, data) => Instruction::Write {
+                address: *address,
+                data,
+            },
+            Owned::RegWrite(address, data) => Instruction::RegWrite {
+                address: *address,
+                data,
+            },
+            Owned::Action => Instruction::Action,
+            Owned::FactoryReset(m) => Instruction::FactoryReset(*m),
+            Owned::Reboot => Instruction::Reboot,
+            Owned::ClearMultiTurn => Instruction::ClearMultiTurn,
+            Owned::ControlTableBackup(op) => Instruction::ControlTableBackup(*op),
+            Owned::SyncRead(address, length, ids) => Instruction::SyncRead {
+                address: *address,
+                length: *length,
+                ids,
+            },
+            Owned::SyncWrite(address, length, _) => Instruction::SyncWrite(
+                SyncWrite::new(*address, *length, &parts.sync_write).unwrap(),
+            ),
+            Owned::FastSyncRead(address, length, ids) => Instruction::FastSyncRead {
+                address: *address,
+                length: *length,
+                ids,
+            },
+            Owned::BulkRead(e) => Instruction::BulkRead(BulkRead::new(e).unwrap()),
+            Owned::BulkWrite(_) => {
+                Instruction::BulkWrite(BulkWrite::new(&parts.bulk_write).unwrap())
+            }
+            Owned::FastBulkRead(e) => Instruction::FastBulkRead(BulkRead::new(e).unwrap()),
+        }
+    }
 }
 
 fn owned_instruction() -> impl Strategy<Value = Owned> {
     let data = || proptest::collection::vec(rich_byte(), 1..8);
-    let id = || 0u8..=252;
+    let ids = || proptest::collection::vec(0u8..=252, 1..6);
+    let entries = || {
+        proptest::collection::vec((0u8..=252, any::<u16>(), any::<u16>()), 1..5).prop_map(|v| {
+            v.into_iter()
+                .map(|(id, address, length)| BulkReadEntry {
+                    id,
+                    address,
+                    length,
+                })
+                .collect::<Vec<_>>()
+        })
+    };
     prop_oneof![
+        Just(Owned::Ping),
         (any::<u16>(), any::<u16>()).prop_map(|(a, l)| Owned::Read(a, l)),
+        (any::<u16>(), data()).prop_map(|(a, d)| Owned::Write(a, d)),
         (any::<u16>(), data()).prop_map(|(a, d)| Owned::RegWrite(a, d)),
+        Just(Owned::Action),
+        prop_oneof![
+            Just(ResetMode::All),
+            Just(ResetMode::ExceptId),
+            Just(ResetMode::ExceptIdAndBaud)
+        ]
+        .prop_map(Owned::FactoryReset),
+        Just(Owned::Reboot),
+        Just(Owned::ClearMultiTurn),
+        prop_oneof![Just(BackupOp::Store), Just(BackupOp::Restore)]
+            .prop_map(Owned::ControlTableBackup),
+        (any::<u16>(), any::<u16>(), ids()).prop_map(|(a, l, ids)| Owned::SyncRead(a, l, ids)),
         (
             any::<u16>(),
-            any::<u16>(),
-            proptest::collection::vec(id(), 1..6)
-        )
-            .prop_map(|(a, l, ids)| Owned::SyncRead(a, l, ids)),
-        (
-            any::<u16>(),
-            1usize..6,
-            proptest::collection::vec((id(), proptest::collection::vec(rich_byte(), 8)), 1..5)
+            1u16..6,
+            proptest::collection::vec((0u8..=252, proptest::collection::vec(rich_byte(), 8)), 1..5)
         )
             .prop_map(|(a, n, b)| Owned::SyncWrite(
                 a,
-                b.into_iter().map(|(i, d)| (i, d[..n].to_vec())).collect()
+                n,
+                b.into_iter()
+                    .map(|(i, d)| (i, d[..usize::from(n)].to_vec()))
+                    .collect()
             )),
-        proptest::collection::vec((id(), any::<u16>(), any::<u16>()), 1..5).prop_map(|v| {
-            Owned::BulkRead(
-                v.into_iter()
-                    .map(|(id, address, length)| BulkReadEntry {
-                        id,
-                        address,
-                        length,
-                    })
-                    .collect(),
-            )
-        }),
-        proptest::collection::vec((id(), any::<u16>(), data()), 1..4).prop_map(Owned::BulkWrite),
+        (any::<u16>(), any::<u16>(), ids()).prop_map(|(a, l, ids)| Owned::FastSyncRead(a, l, ids)),
+        entries().prop_map(Owned::BulkRead),
+        proptest::collection::vec((0u8..=252, any::<u16>(), data()), 1..4)
+            .prop_map(Owned::BulkWrite),
+        entries().prop_map(Owned::FastBulkRead),
     ]
 }
 
-fn emit_owned(o: &Owned, buf: &mut [u8]) -> usize {
-    match o {
-        Owned::Read(a, l) => instruction::encode_read(buf, 9, *a, *l),
-        Owned::RegWrite(a, d) => Instruction::RegWrite {
-            address: *a,
-            data: d,
-        }
-        .emit(9, buf),
-        Owned::SyncRead(a, l, ids) => instruction::encode_sync_read(buf, *a, *l, ids),
-        Owned::SyncWrite(a, b) => {
-            let blocks: Vec<(u8, &[u8])> = b.iter().map(|(i, d)| (*i, &d[..])).collect();
-            instruction::encode_sync_write(buf, *a, b[0].1.len() as u16, &blocks)
-        }
-        Owned::BulkRead(e) => instruction::encode_bulk_read(buf, e),
-        Owned::BulkWrite(e) => {
-            let entries: Vec<(u8, u16, &[u8])> =
-                e.iter().map(|(i, a, d)| (*i, *a, &d[..])).collect();
-            instruction::encode_bulk_write(buf, &entries)
-        }
-    }
-    .unwrap()
+/// One instruction of every kind, from fixed parts.
+fn one_of_each() -> Vec<Owned> {
+    let e = BulkReadEntry {
+        id: 1,
+        address: 132,
+        length: 4,
+    };
+    vec![
+        Owned::Ping,
+        Owned::Read(132, 4),
+        Owned::Write(116, vec![0xFF, 0xFF, 0xFD, 0x00]),
+        Owned::RegWrite(65, vec![1]),
+        Owned::Action,
+        Owned::FactoryReset(ResetMode::ExceptIdAndBaud),
+        Owned::Reboot,
+        Owned::ClearMultiTurn,
+        Owned::ControlTableBackup(BackupOp::Restore),
+        Owned::SyncRead(126, 21, vec![1, 2, 3, 4]),
+        Owned::SyncWrite(
+            116,
+            4,
+            vec![(1, vec![0, 8, 0, 0]), (2, vec![0xFF, 0xFF, 0xFD, 0xFF])],
+        ),
+        Owned::FastSyncRead(132, 4, vec![3, 7]),
+        Owned::BulkRead(vec![
+            e,
+            BulkReadEntry {
+                id: 2,
+                address: 70,
+                length: 1,
+            },
+        ]),
+        Owned::BulkWrite(vec![(1, 65, vec![1]), (2, 116, vec![0, 8, 0, 0])]),
+        Owned::FastBulkRead(vec![e]),
+    ]
 }
 
-fn matches_owned(o: &Owned, i: &Instruction<'_>) -> bool {
-    match (o, i) {
-        (Owned::Read(a, l), Instruction::Read { address, length }) => (a, l) == (address, length),
-        (Owned::RegWrite(a, d), Instruction::RegWrite { address, data }) => {
-            a == address && d[..] == **data
-        }
-        (
-            Owned::SyncRead(a, l, ids),
-            Instruction::SyncRead {
-                address,
-                length,
-                ids: got,
-            },
-        ) => (a, l) == (address, length) && ids[..] == **got,
-        (Owned::SyncWrite(a, b), Instruction::SyncWrite(w)) => {
-            *a == w.address() && w.iter().map(|(i, d)| (i, d.to_vec())).eq(b.iter().cloned())
-        }
-        (Owned::BulkRead(e), Instruction::BulkRead(r)) => r.iter().eq(e.iter().copied()),
-        (Owned::BulkWrite(e), Instruction::BulkWrite(w)) => w
-            .iter()
-            .map(|(i, a, d)| (i, a, d.to_vec()))
-            .eq(e.iter().cloned()),
-        _ => false,
+/// Emit `o` built from its parts, decode it back whole, and compare.
+fn built_round_trip(o: &Owned) -> Result<(), TestCaseError> {
+    let parts = o.parts();
+    let built = o.build(&parts);
+    let bytes = emitted(built, 9);
+    let mut d: Decoder<256> = Decoder::new();
+    let mut input: &[u8] = &bytes;
+    let f = d.decode(&mut input).unwrap().unwrap();
+    prop_assert!(input.is_empty());
+    let p = f.instruction_packet().unwrap();
+    prop_assert_eq!(p.id, 9);
+    prop_assert_eq!(p.instruction, built);
+    prop_assert_eq!(p.instruction.code(), built.code());
+    prop_assert_eq!(p.buffer_len(), unstuffed_len(&f));
+    Ok(())
+}
+
+/// Every instruction the protocol has is built from parts, emitted, parsed back and equal to what
+/// was built. "Every" is what the parser knows: each byte it does not reject as unknown.
+#[test]
+fn every_instruction_view_round_trips_from_parts() {
+    let each = one_of_each();
+    let built: Vec<u8> = each.iter().map(|o| o.build(&o.parts()).code()).collect();
+    let known: Vec<u8> = (0..=255u8)
+        .filter(|&c| Instruction::parse(c, &[]) != Err(Error::UnknownInstruction(c)))
+        .collect();
+    let mut sorted = built.clone();
+    sorted.sort_unstable();
+    assert_eq!(
+        sorted, known,
+        "one instruction of each kind the parser knows"
+    );
+    for o in &each {
+        built_round_trip(o).unwrap_or_else(|e| panic!("{o:?}: {e}"));
     }
 }
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 5_000, failure_persistence: None, ..ProptestConfig::default() })]
 
-    /// Every instruction shape survives encode -> decode, fed in chunks split anywhere.
+    /// Every instruction built from parts survives emit -> parse whole.
+    #[test]
+    fn every_instruction_round_trips(o in owned_instruction()) {
+        built_round_trip(&o)?;
+    }
+
+    /// Every instruction survives decoding fed in chunks split anywhere.
     #[test]
     fn every_instruction_round_trips_in_chunks(o in owned_instruction(), cuts in proptest::collection::vec(any::<prop::sample::Index>(), 0..4)) {
-        let mut buf = [0u8; 256];
-        let n = emit_owned(&o, &mut buf);
+        let parts = o.parts();
+        let built = o.build(&parts);
+        let bytes = emitted(built, 9);
+        let n = bytes.len();
         let mut cuts: Vec<usize> = cuts.iter().map(|c| c.index(n)).collect();
         cuts.sort_unstable();
         let mut d: Decoder<256> = Decoder::new();
         let mut got = 0;
         let mut start = 0;
         for end in cuts.into_iter().chain([n]) {
-            let mut input: &[u8] = &buf[start..end];
+            let mut input: &[u8] = &bytes[start..end];
             while let Some(r) = d.decode(&mut input) {
                 let f = r.unwrap();
                 let p = f.instruction_packet().unwrap();
-                prop_assert!(matches_owned(&o, &p.instruction), "{:?} vs {:?}", o, p.instruction);
-                prop_assert_eq!(p.buffer_len(), unstuffed_len(&f));
+                prop_assert_eq!(p.instruction, built);
                 got += 1;
             }
             start = end;

@@ -1,8 +1,8 @@
 //! The simulated servos' firmware rules and motion, through the in-memory link on a virtual clock.
 
-use dynamixel::instruction::{self, Instruction, ResetMode};
+use dynamixel::instruction::{Instruction, ResetMode};
 use dynamixel::sim::{SimBus, SimServoConfig};
-use dynamixel::table::{self, mx64};
+use dynamixel::table::{self, mx64, Register};
 use dynamixel::{Decoder, ErrorField, ErrorNumber};
 use std::time::Duration;
 
@@ -36,7 +36,7 @@ fn send(bus: &mut SimBus, ins: Instruction<'_>, id: u8) -> Vec<Reply> {
     out
 }
 
-fn write(bus: &mut SimBus, id: u8, r: &table::Register, v: i64) -> Option<ErrorNumber> {
+fn write<T>(bus: &mut SimBus, id: u8, r: &Register<T>, v: i64) -> Option<ErrorNumber> {
     let data = r.encode(v);
     let rep = send(
         bus,
@@ -50,7 +50,7 @@ fn write(bus: &mut SimBus, id: u8, r: &table::Register, v: i64) -> Option<ErrorN
     rep[0].error.error
 }
 
-fn read(bus: &mut SimBus, id: u8, r: &table::Register) -> i64 {
+fn read<T>(bus: &mut SimBus, id: u8, r: &Register<T>) -> i64 {
     let rep = send(
         bus,
         Instruction::Read {
@@ -300,7 +300,12 @@ fn profile_timing_follows_the_e_manual_formula() {
         let goal = start + dist;
         // Encode the goal write directly, so the clock only moves in the loop below.
         let mut buf = [0u8; 32];
-        let n = instruction::encode_write(&mut buf, 1, 116, &(goal as u32).to_le_bytes()).unwrap();
+        let n = Instruction::Write {
+            address: 116,
+            data: &(goal as u32).to_le_bytes(),
+        }
+        .emit(1, &mut buf)
+        .unwrap();
         b.receive(&buf[..n], &mut Vec::new());
         let got = profile_arrival_ms(&mut b, goal) as f64;
         // e-manual: accel time t1 = 64 V / A ms, total t3 = t1 + 64 d / V ms (1 tick/ms = 64 units);
@@ -388,7 +393,7 @@ fn faults_drop_corrupt_and_silence_replies() {
     assert_eq!(send(&mut b, Instruction::Ping, 0xFE).len(), 1);
     b.corrupt_next_replies(1);
     let mut buf = [0u8; 16];
-    let n = instruction::encode_ping(&mut buf, 1).unwrap();
+    let n = Instruction::Ping.emit(1, &mut buf).unwrap();
     let bytes = b.transact(&buf[..n]);
     let mut d: Decoder = Decoder::new();
     let mut input: &[u8] = &bytes;
@@ -442,7 +447,7 @@ fn the_bus_as_a_port_delivers_replies_on_the_virtual_clock() {
     use dynamixel::timing::{instruction_len, status_len, wire_time, Timing};
     let mut b = bus(&[1]);
     let mut buf = [0u8; 16];
-    let n = instruction::encode_ping(&mut buf, 1).unwrap();
+    let n = Instruction::Ping.emit(1, &mut buf).unwrap();
     b.write_all(&buf[..n]).unwrap();
     let sent = wire_time(instruction_len(0), 1_000_000);
     assert_eq!(b.now(), sent);

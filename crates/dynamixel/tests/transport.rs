@@ -1,7 +1,7 @@
 //! The transport: its logic over the simulated bus as a [`Port`] on the virtual clock (exact
 //! deadlines, no pty, no sleeps), and what needs a real serial port over a pseudo-terminal.
 
-use dynamixel::instruction::BulkReadEntry;
+use dynamixel::instruction::{BulkReadEntry, BulkWriteEntry};
 use dynamixel::port::Port;
 use dynamixel::serial::Serial;
 use dynamixel::sim::{PtySim, PtySimHandle, SimBus, SimServoConfig};
@@ -50,14 +50,16 @@ fn sim(name: &str, ids: &[u8]) -> (PtySimHandle, PathBuf) {
 fn ping_read_write<P: Port>(bus: &mut Bus<P>) {
     let p = bus.ping(3).unwrap();
     assert_eq!((p.id, p.model, p.firmware, p.alert), (3, 311, 0x29, false));
-    bus.write(2, mx64::TORQUE_ENABLE.address, &[1]).unwrap();
-    bus.write(2, mx64::GOAL_POSITION.address, &2500u32.to_le_bytes())
-        .unwrap();
+    bus.write(2, mx64::TORQUE_ENABLE, 1).unwrap();
+    bus.write(2, mx64::GOAL_POSITION, 2500).unwrap();
+    assert_eq!(bus.read(2, mx64::GOAL_POSITION).unwrap(), 2500);
+    // The raw byte API reads the same bytes.
     let mut b = [0u8; 4];
-    bus.read(2, mx64::GOAL_POSITION.address, &mut b).unwrap();
+    bus.read_bytes(2, mx64::GOAL_POSITION.address, &mut b)
+        .unwrap();
     assert_eq!(u32::from_le_bytes(b), 2500);
     // A refused write is a typed error.
-    let e = bus.write(2, mx64::ID.address, &[9]).unwrap_err();
+    let e = bus.write(2, mx64::ID, 9).unwrap_err();
     assert!(
         matches!(
             e,
@@ -114,9 +116,7 @@ fn a_silent_servo_times_out_at_its_deadline_on_the_virtual_clock() {
     let ids = [1, 2, 3, 4];
     let deadline = bus.deadline(timing::sync_read_len(4), 4, 4 * status_len(4));
     let t0 = bus.port().now();
-    let r = bus
-        .sync_read(mx64::PRESENT_POSITION.address, 4, &ids)
-        .unwrap();
+    let r = bus.sync_read(mx64::PRESENT_POSITION, &ids).unwrap();
     assert_eq!(
         bus.port().now() - t0,
         timing::wire_time(timing::sync_read_len(4), BAUD) + deadline
@@ -124,15 +124,13 @@ fn a_silent_servo_times_out_at_its_deadline_on_the_virtual_clock() {
     for (i, id) in ids.into_iter().enumerate() {
         match id {
             3 => assert_eq!(r[i], Err(ReplyError::Timeout(deadline))),
-            _ => assert_eq!(r[i].as_ref().unwrap().data, 2048u32.to_le_bytes()),
+            _ => assert_eq!(r[i], Ok(2048)),
         }
     }
     // Answering again, it is read without waiting for any deadline.
     bus.port_mut().set_silent(3, false);
     let t0 = bus.port().now();
-    let r = bus
-        .sync_read(mx64::PRESENT_POSITION.address, 4, &ids)
-        .unwrap();
+    let r = bus.sync_read(mx64::PRESENT_POSITION, &ids).unwrap();
     assert!(r.iter().all(|x| x.is_ok()), "{r:?}");
     let busy = Timing::default().bus_time(BAUD, timing::sync_read_len(4), 4, 4 * status_len(4));
     assert_eq!(bus.port().now() - t0, busy);
@@ -156,9 +154,9 @@ fn a_corrupted_reply_is_an_error_and_the_next_transaction_succeeds() {
     assert_eq!(bus.ping(1).unwrap().model, 311);
     // In a sync read the damaged reply is the first servo's; the second still answers.
     bus.port_mut().corrupt_next_replies(1);
-    let r = bus.sync_read(mx64::ID.address, 1, &[1, 2]).unwrap();
+    let r = bus.sync_read(mx64::ID, &[1, 2]).unwrap();
     assert!(matches!(r[0], Err(ReplyError::Corrupt(_))), "{r:?}");
-    assert_eq!(r[1].as_ref().unwrap().data, [2]);
+    assert_eq!(r[1], Ok(2));
     // A reply cut short is missing, not a wrong value.
     bus.port_mut().truncate_next_replies(1);
     assert!(matches!(
@@ -174,7 +172,7 @@ fn a_corrupted_reply_is_an_error_and_the_next_transaction_succeeds() {
 #[test]
 fn a_pulled_cable_is_a_lost_port_until_reopened() {
     let mut bus = sim_bus(&[1]);
-    bus.write(1, mx64::LED.address, &[1]).unwrap();
+    bus.write(1, mx64::LED, 1).unwrap();
     bus.port_mut().set_unplugged(true);
     let e = bus.ping(1).unwrap_err();
     assert!(matches!(e, BusError::Disconnected { .. }), "{e}");
@@ -182,29 +180,26 @@ fn a_pulled_cable_is_a_lost_port_until_reopened() {
     bus.port_mut().set_unplugged(false);
     bus.reopen().unwrap();
     // The servo kept its state.
-    let mut b = [0u8; 1];
-    bus.read(1, mx64::LED.address, &mut b).unwrap();
-    assert_eq!(b, [1]);
+    assert_eq!(bus.read(1, mx64::LED).unwrap(), 1);
 }
 
 #[test]
 fn sync_write_then_sync_and_bulk_read_of_four() {
     let mut bus = sim_bus(&[1, 2, 3, 4]);
-    let goals: Vec<(u8, u32)> = (1..=4).map(|i| (i, 1000 + 100 * u32::from(i))).collect();
-    bus.sync_write_u32(mx64::GOAL_POSITION.address, &goals)
-        .unwrap();
+    let goals: Vec<(u8, i32)> = (1..=4).map(|i| (i, 1000 + 100 * i32::from(i))).collect();
+    bus.sync_write(mx64::GOAL_POSITION, &goals).unwrap();
     let r = bus
-        .sync_read(mx64::GOAL_POSITION.address, 4, &[1, 2, 3, 4])
+        .sync_read_bytes(mx64::GOAL_POSITION.address, 4, &[1, 2, 3, 4])
         .unwrap();
     let got: Vec<u32> = r
         .iter()
         .map(|x| u32::from_le_bytes(x.as_ref().unwrap().data[..].try_into().unwrap()))
         .collect();
     assert_eq!(got, [1100, 1200, 1300, 1400]);
-    // Allocation-free variant.
+    // Allocation-free variants, raw and typed.
     let mut data = [0u8; 16];
     let mut res = [Ok(Default::default()); 4];
-    bus.sync_read_into(
+    bus.sync_read_bytes_into(
         mx64::GOAL_POSITION.address,
         4,
         &[4, 3, 2, 1],
@@ -214,6 +209,10 @@ fn sync_write_then_sync_and_bulk_read_of_four() {
     .unwrap();
     assert!(res.iter().all(|r| r.is_ok()));
     assert_eq!(u32::from_le_bytes(data[..4].try_into().unwrap()), 1400);
+    let mut typed = [Ok(0); 4];
+    bus.sync_read_into(mx64::GOAL_POSITION, &[4, 3, 2, 1], &mut typed)
+        .unwrap();
+    assert_eq!(typed, [Ok(1400), Ok(1300), Ok(1200), Ok(1100)]);
     let e = [
         BulkReadEntry {
             id: 1,
@@ -238,18 +237,23 @@ fn sync_write_then_sync_and_bulk_read_of_four() {
     assert_eq!(r[2].as_ref().unwrap().data, [0]);
     // Bulk write, reg write + action.
     bus.bulk_write(&[
-        (1, mx64::LED.address, &[1]),
-        (3, mx64::GOAL_POSITION.address, &777u32.to_le_bytes()),
+        BulkWriteEntry {
+            id: 1,
+            address: mx64::LED.address,
+            data: &[1],
+        },
+        BulkWriteEntry {
+            id: 3,
+            address: mx64::GOAL_POSITION.address,
+            data: &777u32.to_le_bytes(),
+        },
     ])
     .unwrap();
     bus.reg_write(2, mx64::LED.address, &[1]).unwrap();
     bus.action(0xFE).unwrap();
-    let leds = bus.sync_read(mx64::LED.address, 1, &[1, 2, 3]).unwrap();
-    let leds: Vec<u8> = leds.into_iter().map(|r| r.unwrap().data[0]).collect();
-    assert_eq!(leds, [1, 1, 0]);
-    let mut b = [0u8; 4];
-    bus.read(3, mx64::GOAL_POSITION.address, &mut b).unwrap();
-    assert_eq!(u32::from_le_bytes(b), 777);
+    let leds = bus.sync_read(mx64::LED, &[1, 2, 3]).unwrap();
+    assert_eq!(leds, [Ok(1), Ok(1), Ok(0)]);
+    assert_eq!(bus.read(3, mx64::GOAL_POSITION).unwrap(), 777);
 }
 
 /// The shortest of three runs of `f`: what the transport takes, without a busy machine's
@@ -304,7 +308,7 @@ fn a_silent_servo_is_reported_within_its_deadline_over_a_pty() {
     let deadline = bus.deadline(timing::sync_read_len(4), 4, 4 * status_len(4));
     assert!(deadline < Duration::from_millis(15));
     let (took, r) = fastest(|| {
-        bus.sync_read(mx64::PRESENT_POSITION.address, 4, &[1, 2, 3, 4])
+        bus.sync_read(mx64::PRESENT_POSITION, &[1, 2, 3, 4])
             .unwrap()
     });
     assert!(
@@ -325,7 +329,7 @@ fn hardware_error_alert_until_reboot() {
     assert!(bus.ping(1).unwrap().alert);
     let mut b = [0u8; 1];
     assert!(
-        bus.read(1, mx64::HARDWARE_ERROR_STATUS.address, &mut b)
+        bus.read_bytes(1, mx64::HARDWARE_ERROR_STATUS.address, &mut b)
             .unwrap()
             .alert
     );
@@ -341,7 +345,7 @@ fn hardware_error_alert_until_reboot() {
 fn a_vanished_port_is_an_error_not_a_hang_and_reopens() {
     let (h, link) = sim("vanish", &[1]);
     let mut bus = open(&link);
-    bus.write(1, mx64::LED.address, &[1]).unwrap();
+    bus.write(1, mx64::LED, 1).unwrap();
     h.vanish().unwrap();
     assert!(!link.exists());
     let t = Instant::now();
@@ -352,9 +356,7 @@ fn a_vanished_port_is_an_error_not_a_hang_and_reopens() {
     h.reappear().unwrap();
     bus.reopen().unwrap();
     // The servo kept its state.
-    let mut b = [0u8; 1];
-    bus.read(1, mx64::LED.address, &mut b).unwrap();
-    assert_eq!(b, [1]);
+    assert_eq!(bus.read(1, mx64::LED).unwrap(), 1);
     h.shutdown();
     assert!(!link.exists());
 }

@@ -1,8 +1,8 @@
 //! Where the `dynamixel2` crate (0.9) gets byte stuffing wrong and this crate does not: both are
 //! made to send and receive over a pseudo-terminal, and the bytes compared with the vectors.
 
-use dynamixel::instruction;
 use dynamixel::Decoder;
+use dynamixel::Instruction;
 use std::io::{Read, Write};
 use std::os::fd::AsFd;
 use std::time::{Duration, Instant};
@@ -32,7 +32,12 @@ const STRADDLING_WRITE: [u8; 17] = [
 #[test]
 fn dynamixel2_does_not_stuff_ff_ff_ff_fd_and_we_do() {
     let mut ours = [0u8; 32];
-    let n = instruction::encode_write(&mut ours, 1, 116, &[0xFF, 0xFF, 0xFF, 0xFD]).unwrap();
+    let n = Instruction::Write {
+        address: 116,
+        data: &[0xFF, 0xFF, 0xFF, 0xFD],
+    }
+    .emit(1, &mut ours)
+    .unwrap();
     assert_eq!(&ours[..n], &STRADDLING_WRITE);
 
     let (mut master, _slave, path) = pty();

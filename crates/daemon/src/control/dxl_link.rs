@@ -81,17 +81,16 @@ impl DxlLink {
     /// The same one-byte value to a register of every servo in `ids`, in one sync write.
     fn sync_write_byte(
         &mut self,
-        reg: &table::Register,
+        reg: table::Register<u8>,
         ids: &[u8],
         value: u8,
     ) -> Result<(), LinkError> {
-        let v = [value];
-        let mut blocks = [(0u8, &v[..]); MAX_SERVOS];
-        for (b, &id) in blocks.iter_mut().zip(ids) {
-            b.0 = id;
+        let mut values = [(0u8, value); MAX_SERVOS];
+        for (v, &id) in values.iter_mut().zip(ids) {
+            v.0 = id;
         }
         self.bus()?
-            .sync_write(reg.address, 1, &blocks[..ids.len()])
+            .sync_write(reg, &values[..ids.len()])
             .map_err(|e| link_error(&e))
     }
 }
@@ -116,28 +115,24 @@ fn reply_error(e: &ReplyError) -> LinkError {
 
 /// Decode one servo's state block.
 pub fn decode_state(block: &[u8], alert: bool) -> ServoReading {
-    let field = |r: &table::Register| {
+    let field = |r: table::Register| {
         let a = usize::from(r.address - STATE_ADDRESS);
         r.decode(&block[a..a + usize::from(r.size)]).unwrap_or(0)
     };
     ServoReading {
-        position: table::ticks_to_rad(field(&mx64::PRESENT_POSITION) as i32),
-        velocity: table::velocity_to_rad_s(field(&mx64::PRESENT_VELOCITY) as i32),
-        current: table::current_to_ampere(field(&mx64::PRESENT_CURRENT) as i16),
-        voltage: table::voltage_to_volt(field(&mx64::PRESENT_INPUT_VOLTAGE) as u16),
-        temperature: table::temperature_to_celsius(field(&mx64::PRESENT_TEMPERATURE) as u8),
+        position: table::ticks_to_rad(field(mx64::PRESENT_POSITION.erase()) as i32),
+        velocity: table::velocity_to_rad_s(field(mx64::PRESENT_VELOCITY.erase()) as i32),
+        current: table::current_to_ampere(field(mx64::PRESENT_CURRENT.erase()) as i16),
+        voltage: table::voltage_to_volt(field(mx64::PRESENT_INPUT_VOLTAGE.erase()) as u16),
+        temperature: table::temperature_to_celsius(field(mx64::PRESENT_TEMPERATURE.erase()) as u8),
         alert,
     }
 }
 
 impl ServoLink for DxlLink {
     fn write_goals(&mut self, goals: &[(u8, i32)]) -> Result<(), LinkError> {
-        let mut values = [(0u8, 0u32); MAX_SERVOS];
-        for (v, &(id, g)) in values.iter_mut().zip(goals) {
-            *v = (id, g as u32);
-        }
         self.bus()?
-            .sync_write_u32(mx64::GOAL_POSITION.address, &values[..goals.len()])
+            .sync_write(mx64::GOAL_POSITION, goals)
             .map_err(|e| link_error(&e))
     }
 
@@ -150,7 +145,7 @@ impl ServoLink for DxlLink {
         let len = usize::from(STATE_LEN);
         let since = Instant::now();
         let bus = self.bus.as_mut().ok_or(LinkError::Disconnected)?;
-        bus.sync_read_into(
+        bus.sync_read_bytes_into(
             STATE_ADDRESS,
             STATE_LEN,
             ids,
@@ -171,7 +166,7 @@ impl ServoLink for DxlLink {
         self.timed(|l| {
             let mut b = [0u8; 2];
             l.bus()?
-                .read(id, mx64::MODEL_NUMBER.address, &mut b)
+                .read_bytes(id, mx64::MODEL_NUMBER.address, &mut b)
                 .map_err(|e| link_error(&e))?;
             Ok(u16::from_le_bytes(b))
         })
@@ -181,7 +176,7 @@ impl ServoLink for DxlLink {
         self.timed(|l| {
             let mut b = [0u8; 1];
             l.bus()?
-                .read(id, mx64::HARDWARE_ERROR_STATUS.address, &mut b)
+                .read_bytes(id, mx64::HARDWARE_ERROR_STATUS.address, &mut b)
                 .map_err(|e| link_error(&e))?;
             Ok(b[0])
         })
@@ -192,28 +187,28 @@ impl ServoLink for DxlLink {
         self.timed(|l| {
             let mut b = [0u8; 1];
             let bus = l.bus()?;
-            bus.read(id, mx64::RETURN_DELAY_TIME.address, &mut b)
+            bus.read_bytes(id, mx64::RETURN_DELAY_TIME.address, &mut b)
                 .map_err(|e| link_error(&e))?;
             if b[0] == want {
                 return Ok(true);
             }
-            bus.read(id, mx64::TORQUE_ENABLE.address, &mut b)
+            bus.read_bytes(id, mx64::TORQUE_ENABLE.address, &mut b)
                 .map_err(|e| link_error(&e))?;
             if b[0] != 0 {
                 return Ok(false);
             }
-            bus.write(id, mx64::RETURN_DELAY_TIME.address, &[want])
+            bus.write_bytes(id, mx64::RETURN_DELAY_TIME.address, &[want])
                 .map_err(|e| link_error(&e))?;
             Ok(true)
         })
     }
 
     fn set_torque(&mut self, ids: &[u8], on: bool) -> Result<(), LinkError> {
-        self.sync_write_byte(&mx64::TORQUE_ENABLE, ids, u8::from(on))
+        self.sync_write_byte(mx64::TORQUE_ENABLE, ids, u8::from(on))
     }
 
     fn set_watchdog(&mut self, ids: &[u8], ms: u32) -> Result<(), LinkError> {
-        self.sync_write_byte(&mx64::BUS_WATCHDOG, ids, (ms / 20).min(127) as u8)
+        self.sync_write_byte(mx64::BUS_WATCHDOG, ids, (ms / 20).min(127) as u8)
     }
 
     fn position_limits(&mut self, id: u8) -> Result<(f64, f64), LinkError> {
@@ -221,7 +216,7 @@ impl ServoLink for DxlLink {
         let mut b = [0u8; 8];
         self.timed(|l| {
             l.bus()?
-                .read(id, mx64::MAX_POSITION_LIMIT.address, &mut b)
+                .read_bytes(id, mx64::MAX_POSITION_LIMIT.address, &mut b)
                 .map_err(|e| link_error(&e))
         })?;
         let max = mx64::MAX_POSITION_LIMIT.decode(&b[..4]).unwrap_or(4095) as i32;

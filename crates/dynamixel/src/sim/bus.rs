@@ -3,7 +3,7 @@
 
 use super::servo::SimServo;
 use super::{HornLoad, SimServoConfig};
-use crate::instruction::{BulkReadEntry, Instruction};
+use crate::instruction::{BulkReadEntry, BulkWriteEntry, Instruction, SyncWriteEntry};
 use crate::packet::BROADCAST_ID;
 use crate::port::Port;
 use crate::status::{ErrorField, ErrorNumber, Status};
@@ -368,7 +368,7 @@ impl SimBus {
                 }
             }
             Instruction::SyncWrite(w) => {
-                for (id, data) in w.iter() {
+                for SyncWriteEntry { id, data } in w.iter() {
                     if let Some(s) = self.servo_mut(id) {
                         if s.check_write(w.address(), data).is_ok() {
                             s.apply_write(w.address(), data);
@@ -377,7 +377,7 @@ impl SimBus {
                 }
             }
             Instruction::BulkWrite(w) => {
-                for (id, address, data) in w.iter() {
+                for BulkWriteEntry { id, address, data } in w.iter() {
                     if let Some(s) = self.servo_mut(id) {
                         if s.check_write(address, data).is_ok() {
                             s.apply_write(address, data);
@@ -385,7 +385,7 @@ impl SimBus {
                     }
                 }
             }
-            // Not supported by the MX-64(2.0): ignored (they are broadcast, so never answered).
+            // Not supported by the MX(2.0) firmware: ignored (they are broadcast, so never answered).
             Instruction::FastSyncRead { .. } | Instruction::FastBulkRead(_) => {}
             ins => {
                 let mut order: Vec<u8> = self

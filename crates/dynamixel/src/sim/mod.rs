@@ -1,4 +1,5 @@
-//! A simulated bus of MX-64(2.0) servos, speaking the same codec as the host.
+//! A simulated bus of servos of any model of the X-series / MX(2.0) layout (a
+//! [`crate::table::ControlTable`]: MX-64(2.0), XM430-W350), speaking the same codec as the host.
 //!
 //! - [`SimBus`]: the servos, their control tables and physics, fault injection and bus-time
 //!   accounting (line noise: [`LineNoise`]); a deterministic state machine driven by bytes in and time passed in, so tests
@@ -26,6 +27,8 @@ pub use servo::SimServo;
 #[cfg(feature = "pty")]
 #[cfg_attr(docsrs, doc(cfg(feature = "pty")))]
 pub use stall::{StallMeter, STALL_THRESHOLD};
+
+use crate::table::{mx64, xm430, ControlTable};
 
 /// The mechanical load on a servo horn.
 ///
@@ -56,6 +59,8 @@ impl<F: FnMut(f64, f64, f64) -> f64 + Send> HornLoad for F {
 /// How to build one simulated servo.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimServoConfig {
+    /// Its model's control table (ranges, defaults, units).
+    pub table: &'static ControlTable,
     /// Its ID (0..=252).
     pub id: u8,
     /// Firmware version it reports.
@@ -67,13 +72,25 @@ pub struct SimServoConfig {
 }
 
 impl SimServoConfig {
-    /// An MX-64(2.0) with the given ID, at the centre, with factory defaults.
-    pub fn mx64(id: u8) -> Self {
+    /// A servo of the model `table` describes with the given ID, at the centre, with factory
+    /// defaults and the model's motor ([`MotorModel::of`]).
+    pub fn new(table: &'static ControlTable, id: u8) -> Self {
         SimServoConfig {
+            table,
             id,
-            firmware: 0x29,
+            firmware: table.model.firmware,
             initial_position_rad: 0.0,
-            motor: MotorModel::MX64_12V,
+            motor: MotorModel::of(&table.model),
         }
+    }
+
+    /// An MX-64(2.0) with the given ID.
+    pub fn mx64(id: u8) -> Self {
+        Self::new(&mx64::TABLE, id)
+    }
+
+    /// An XM430-W350 with the given ID.
+    pub fn xm430(id: u8) -> Self {
+        Self::new(&xm430::TABLE, id)
     }
 }

@@ -1,7 +1,9 @@
 //! Motion of one simulated servo: the velocity-based (or time-based) profile generator and the
 //! position loop driving a DC motor model against the horn load.
 
-use crate::table::{RAD_PER_TICK, RAD_S2_PER_ACCELERATION_UNIT, RAD_S_PER_VELOCITY_UNIT};
+use crate::table::{
+    mx64, xm430, Model, RAD_PER_TICK, RAD_S2_PER_ACCELERATION_UNIT, RAD_S_PER_VELOCITY_UNIT,
+};
 
 /// Motor and gear train, reflected to the horn.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,14 +19,22 @@ pub struct MotorModel {
 }
 
 impl MotorModel {
-    /// MX-64(2.0) at 12 V: 6.0 N·m stall, 4.1 A, 63 rpm no load (datasheet); the reflected
-    /// inertia is chosen for a mechanical time constant of about 5 ms.
-    pub const MX64_12V: MotorModel = MotorModel {
-        stall_torque: 6.0,
-        stall_current: 4.1,
-        no_load_speed: 63.0 * 2.0 * core::f64::consts::PI / 60.0,
-        inertia: 0.005,
-    };
+    /// MX-64(2.0) at 12 V: 6.0 N·m stall, 4.1 A, 63 rpm no load (datasheet).
+    pub const MX64_12V: MotorModel = MotorModel::of(&mx64::MODEL);
+    /// XM430-W350 at 12 V: 4.1 N·m stall, 2.3 A, 46 rpm no load (datasheet).
+    pub const XM430_W350_12V: MotorModel = MotorModel::of(&xm430::MODEL);
+
+    /// The motor of `model` at 12 V from its datasheet figures. The reflected inertia is not in
+    /// a datasheet: it is chosen in proportion to the stall torque, 0.005 kg·m² for the
+    /// MX-64(2.0)'s 6 N·m, for a mechanical time constant of about 5 ms.
+    pub const fn of(model: &Model) -> MotorModel {
+        MotorModel {
+            stall_torque: model.stall_torque,
+            stall_current: model.stall_current,
+            no_load_speed: model.no_load_rpm * 2.0 * core::f64::consts::PI / 60.0,
+            inertia: 0.005 * (model.stall_torque / 6.0),
+        }
+    }
 
     /// Torque constant (N·m/A).
     pub fn torque_constant(&self) -> f64 {

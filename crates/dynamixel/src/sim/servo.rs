@@ -1,13 +1,13 @@
-//! One simulated MX-64(2.0): its control table, the firmware's rules for each instruction, and
-//! its motion.
+//! One simulated servo of the X-series / MX(2.0) layout (any [`ControlTable`]): its control
+//! table, the firmware's rules for each instruction, and its motion.
 
 use super::motion::{MotorModel, Profile, Trajectory};
 use super::{HornLoad, NoLoad, SimServoConfig};
 use crate::instruction::ResetMode;
 use crate::status::ErrorNumber;
 use crate::table::{
-    drive_mode, mx64, operating_mode, Access, Area, Register, CENTER_TICK, RAD_PER_TICK,
-    RAD_S_PER_VELOCITY_UNIT, RAM_START, TABLE_LEN, TICKS_PER_REV,
+    drive_mode, mx64, operating_mode, Access, Area, ControlTable, Register, CENTER_TICK, PWM_FULL,
+    RAD_PER_TICK, RAD_S_PER_VELOCITY_UNIT, RAM_START, TABLE_LEN, TICKS_PER_REV,
 };
 use crate::timing;
 use std::time::Duration;
@@ -24,16 +24,23 @@ const IN_POSITION_TICKS: f64 = 20.0;
 /// The registers whose writes the bus watchdog blocks once expired: Goal PWM to Goal Position.
 const GOAL_REGISTERS: core::ops::Range<u16> = mx64::GOAL_PWM.address..mx64::GOAL_POSITION.end();
 
-/// Goals whose magnitude a limit register bounds, with that limit.
-const LIMITED_GOALS: [(Register, Register); 4] = [
-    (mx64::GOAL_VELOCITY, mx64::VELOCITY_LIMIT),
-    (mx64::GOAL_CURRENT, mx64::CURRENT_LIMIT),
-    (mx64::GOAL_PWM, mx64::PWM_LIMIT),
-    (mx64::PROFILE_ACCELERATION, mx64::ACCELERATION_LIMIT),
+/// The addresses of the goals whose magnitude a limit register bounds, with that limit (the
+/// layout is shared, so the MX-64(2.0)'s addresses are every model's).
+const LIMITED_GOALS: [(u16, Register); 4] = [
+    (mx64::GOAL_VELOCITY.address, mx64::VELOCITY_LIMIT.erase()),
+    (mx64::GOAL_CURRENT.address, mx64::CURRENT_LIMIT.erase()),
+    (mx64::GOAL_PWM.address, mx64::PWM_LIMIT.erase()),
+    (
+        mx64::PROFILE_ACCELERATION.address,
+        mx64::ACCELERATION_LIMIT.erase(),
+    ),
 ];
 
-/// A simulated MX-64(2.0).
+/// A simulated servo. The registers are named by [`mx64`]'s constants, whose addresses and
+/// sizes every model of the layout shares; ranges, defaults and units come from its own
+/// [`ControlTable`].
 pub struct SimServo {
+    spec: &'static ControlTable,
     table: [u8; TABLE_LEN],
     registered: Option<(u16, Vec<u8>)>,
     motor: MotorModel,
@@ -64,9 +71,9 @@ impl core::fmt::Debug for SimServo {
     }
 }
 
-fn factory_table(id: u8, firmware: u8) -> [u8; TABLE_LEN] {
+fn factory_table(spec: &ControlTable, id: u8, firmware: u8) -> [u8; TABLE_LEN] {
     let mut t = [0u8; TABLE_LEN];
-    for r in mx64::ALL {
+    for r in spec.registers {
         put(&mut t, r, r.default);
     }
     put(&mut t, &mx64::ID, i64::from(id));
@@ -74,12 +81,7 @@ fn factory_table(id: u8, firmware: u8) -> [u8; TABLE_LEN] {
     t
 }
 
-/// The PWM value of a full duty cycle: the PWM Limit's largest value.
-fn pwm_full() -> f64 {
-    mx64::PWM_LIMIT.range.max() as f64
-}
-
-fn put(t: &mut [u8; TABLE_LEN], r: &Register, v: i64) {
+fn put<T>(t: &mut [u8; TABLE_LEN], r: &Register<T>, v: i64) {
     let a = usize::from(r.address);
     t[a..a + usize::from(r.size)].copy_from_slice(&r.encode(v)[..usize::from(r.size)]);
 }
@@ -88,7 +90,8 @@ impl SimServo {
     /// A servo with factory defaults, at rest.
     pub fn new(config: SimServoConfig) -> Self {
         let mut s = SimServo {
-            table: factory_table(config.id, config.firmware),
+            spec: config.table,
+            table: factory_table(config.table, config.id, config.firmware),
             registered: None,
             motor: config.motor,
             theta: config.initial_position_rad,
@@ -117,12 +120,17 @@ impl SimServo {
         self.get(&mx64::ID) as u8
     }
 
+    /// Its model's control table.
+    pub fn control_table(&self) -> &'static ControlTable {
+        self.spec
+    }
+
     /// A register's value.
-    pub fn get(&self, r: &Register) -> i64 {
+    pub fn get<T>(&self, r: &Register<T>) -> i64 {
         r.decode(&self.table[usize::from(r.address)..]).unwrap_or(0)
     }
 
-    fn set(&mut self, r: &Register, v: i64) {
+    fn set<T>(&mut self, r: &Register<T>, v: i64) {
         put(&mut self.table, r, v);
     }
 
@@ -262,11 +270,11 @@ impl SimServo {
         let end = end as u16;
         let mut a = address;
         while a < end {
-            if mx64::is_indirect(a) {
+            if ControlTable::is_indirect(a) {
                 a += 1;
                 continue;
             }
-            let Some(r) = mx64::register_at(a) else {
+            let Some(r) = self.spec.register_at(a) else {
                 return Err(ErrorNumber::Access);
             };
             if r.access == Access::Read || r.area == Area::Eeprom && self.torque_on() {
@@ -290,7 +298,7 @@ impl SimServo {
     }
 
     fn check_limit(&self, r: &Register, v: i64) -> Result<(), ErrorNumber> {
-        if *r == mx64::TORQUE_ENABLE {
+        if r.address == mx64::TORQUE_ENABLE.address {
             // Torque stays off while a hardware error is latched.
             return if v == 1 && self.alert() {
                 Err(ErrorNumber::ResultFail)
@@ -298,7 +306,7 @@ impl SimServo {
                 Ok(())
             };
         }
-        let ok = if *r == mx64::GOAL_POSITION {
+        let ok = if r.address == mx64::GOAL_POSITION.address {
             // Only the one-turn position mode keeps goals within the position limits.
             self.get(&mx64::OPERATING_MODE) != operating_mode::POSITION
                 || (self.get(&mx64::MIN_POSITION_LIMIT)..=self.get(&mx64::MAX_POSITION_LIMIT))
@@ -306,7 +314,7 @@ impl SimServo {
         } else {
             LIMITED_GOALS
                 .iter()
-                .find(|(goal, _)| goal == r)
+                .find(|(goal, _)| *goal == r.address)
                 .is_none_or(|(_, limit)| v.abs() <= self.get(limit))
         };
         if ok {
@@ -323,20 +331,20 @@ impl SimServo {
         let goal_was = self.goal_ticks();
         let a = usize::from(address);
         self.table[a..a + data.len()].copy_from_slice(data);
-        let touches = |r: &Register| address < r.end() && r.address < address + data.len() as u16;
+        let touches = |r: Register| address < r.end() && r.address < address + data.len() as u16;
         if !torque_was && self.torque_on() {
             self.traj = Trajectory::at_rest(self.present_ticks().round());
         }
-        if touches(&mx64::GOAL_POSITION) && self.goal_ticks() != goal_was {
+        if touches(mx64::GOAL_POSITION.erase()) && self.goal_ticks() != goal_was {
             self.move_distance = self.goal_ticks() - self.traj.position;
         }
-        if touches(&mx64::BUS_WATCHDOG) {
+        if touches(mx64::BUS_WATCHDOG.erase()) {
             self.last_packet = self.now;
         }
-        if touches(&mx64::OPERATING_MODE) {
+        if touches(mx64::OPERATING_MODE.erase()) {
             self.hold_here();
         }
-        if touches(&mx64::HOMING_OFFSET) || touches(&mx64::DRIVE_MODE) {
+        if touches(mx64::HOMING_OFFSET.erase()) || touches(mx64::DRIVE_MODE.erase()) {
             self.hold_here();
             self.publish();
         }
@@ -362,7 +370,11 @@ impl SimServo {
     /// horn where it is.
     pub fn reboot(&mut self) {
         let eeprom = usize::from(RAM_START);
-        let mut t = factory_table(self.id(), self.get(&mx64::FIRMWARE_VERSION) as u8);
+        let mut t = factory_table(
+            self.spec,
+            self.id(),
+            self.get(&mx64::FIRMWARE_VERSION) as u8,
+        );
         t[..eeprom].copy_from_slice(&self.table[..eeprom]);
         self.table = t;
         self.registered = None;
@@ -378,6 +390,7 @@ impl SimServo {
         }
         let (id, baud) = (self.get(&mx64::ID), self.get(&mx64::BAUD_RATE));
         let mut t = factory_table(
+            self.spec,
             mx64::ID.default as u8,
             self.get(&mx64::FIRMWARE_VERSION) as u8,
         );
@@ -445,9 +458,13 @@ impl SimServo {
         self.publish();
     }
 
+    fn ampere_per_current_unit(&self) -> f64 {
+        self.spec.model.ampere_per_current_unit
+    }
+
     /// The PWM fraction the firmware's loop commands now.
     fn drive(&self) -> f64 {
-        let full = pwm_full();
+        let full = PWM_FULL;
         let limit = self.get(&mx64::PWM_LIMIT) as f64;
         let raw = match self.get(&mx64::OPERATING_MODE) {
             // Position modes: P + D on the profile's reference, velocity feed-forward through the
@@ -469,8 +486,7 @@ impl SimServo {
                     + kp * (goal - self.present_omega()) / RAD_S_PER_VELOCITY_UNIT
             }
             operating_mode::CURRENT => {
-                let i =
-                    self.get(&mx64::GOAL_CURRENT) as f64 * crate::table::AMPERE_PER_CURRENT_UNIT;
+                let i = self.get(&mx64::GOAL_CURRENT) as f64 * self.ampere_per_current_unit();
                 (i / self.motor.stall_current + self.present_omega() / self.motor.no_load_speed)
                     * full
             }
@@ -485,11 +501,11 @@ impl SimServo {
         let vel = |w: f64| ticks(w / RAD_S_PER_VELOCITY_UNIT);
         let current = self.dir() * self.motor_torque
             / self.motor.torque_constant()
-            / crate::table::AMPERE_PER_CURRENT_UNIT;
+            / self.ampere_per_current_unit();
         self.set(&mx64::PRESENT_POSITION, ticks(self.present_ticks()));
         self.set(&mx64::PRESENT_VELOCITY, vel(self.present_omega()));
         self.set(&mx64::PRESENT_CURRENT, ticks(current).clamp(-32768, 32767));
-        self.set(&mx64::PRESENT_PWM, ticks(self.pwm * pwm_full()));
+        self.set(&mx64::PRESENT_PWM, ticks(self.pwm * PWM_FULL));
         self.set(&mx64::POSITION_TRAJECTORY, ticks(self.traj.position));
         self.set(
             &mx64::VELOCITY_TRAJECTORY,
