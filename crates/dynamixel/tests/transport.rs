@@ -86,6 +86,37 @@ fn ping_read_write_over_the_simulated_bus() {
     assert_eq!(bus.port().servo(2).unwrap().get(&mx64::GOAL_POSITION), 2500);
 }
 
+/// A typed read of Present Position returns the horn's angle in radians through the table's
+/// conversion, on either model, and a typed write of Goal Position from radians moves it there.
+#[test]
+fn typed_present_position_is_radians_on_both_models() {
+    use dynamixel::table::xm430;
+    let mut mx = SimServoConfig::mx64(1);
+    mx.initial_position_rad = 0.7;
+    let mut xm = SimServoConfig::xm430(2);
+    xm.initial_position_rad = -1.2;
+    let mut bus = Bus::new(SimBus::new(&[mx, xm], BAUD), Timing::default());
+    for (id, reg, rad) in [
+        (1, mx64::PRESENT_POSITION, 0.7),
+        (2, xm430::PRESENT_POSITION, -1.2),
+    ] {
+        let ticks: i32 = bus.read(id, reg).unwrap();
+        // Rounded to the nearest tick: 2048 + rad / (2 pi / 4096).
+        let expect = 2048 + (rad * 4096.0 / std::f64::consts::TAU).round() as i32;
+        assert_eq!(ticks, expect);
+        assert!((reg.to_si(ticks) - rad).abs() <= std::f64::consts::PI / 4096.0);
+    }
+    // The models differ where their tables do: the XM430-W350's current unit.
+    assert_eq!(bus.ping(2).unwrap().model, dynamixel::table::XM430_W350_MODEL);
+    assert_eq!(bus.read(2, xm430::CURRENT_LIMIT).unwrap(), 1193);
+    bus.write(2, xm430::TORQUE_ENABLE, 1).unwrap();
+    let goal = xm430::GOAL_POSITION.from_si(0.25).unwrap();
+    bus.write(2, xm430::GOAL_POSITION, goal).unwrap();
+    bus.port_mut().advance(Duration::from_millis(800));
+    let at = xm430::PRESENT_POSITION.to_si(bus.read(2, xm430::PRESENT_POSITION).unwrap());
+    assert!((at - 0.25).abs() < 0.01, "{at} rad");
+}
+
 /// The same transaction as on the wire: the clock moves by exactly the bus time of a ping.
 #[test]
 fn a_ping_takes_its_bus_time_on_the_virtual_clock() {

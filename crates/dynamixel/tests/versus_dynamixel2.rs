@@ -82,3 +82,38 @@ fn dynamixel2_does_not_unstuff_ff_ff_ff_fd_fd_and_we_do() {
     // Seven bytes: the stuffing FD is left in and the velocity reads wrong.
     assert_eq!(r.parameters(), &[0xFF, 0xFF, 0xFF, 0xFD, 0xFD, 0xFF, 0xFF]);
 }
+
+/// Three simulated servos on a pty, the middle one silent: a sync read of Present Position by
+/// each crate. Ours keeps a result per servo, in request order, within one computed deadline.
+/// `dynamixel2` reads the replies in turn, one 34 ms timeout each, expecting them in ID order:
+/// servo 3's reply arrives in servo 2's turn and is refused as the wrong ID, servo 3's own turn
+/// then times out, and its `Vec` form returns `Ok` with those entries missing.
+#[test]
+fn a_silent_servo_costs_dynamixel2_the_next_servo_and_us_nothing_else() {
+    use dynamixel::sim::{PtySim, SimServoConfig};
+    use dynamixel::table::mx64;
+    use dynamixel::transport::{Bus, ReplyError};
+
+    let dir = std::env::temp_dir().join(format!("dxl-versus-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let link = dir.join("tty");
+    let servos = (1..=3).map(SimServoConfig::mx64).collect();
+    let sim = PtySim::spawn(&link, servos, 1_000_000, Vec::new()).unwrap();
+    sim.set_silent(2, true);
+
+    let mut ours = Bus::open(&link, 1_000_000).unwrap();
+    let r = ours.sync_read(mx64::PRESENT_POSITION, &[1, 2, 3]).unwrap();
+    assert_eq!(r[0], Ok(2048));
+    assert!(matches!(r[1], Err(ReplyError::Timeout(_))), "{r:?}");
+    assert_eq!(r[2], Ok(2048));
+    drop(ours);
+
+    let mut theirs = dynamixel2::Bus::open(&link, 1_000_000).unwrap();
+    let r = theirs
+        .sync_read_u32(&[1, 2, 3], mx64::PRESENT_POSITION.address)
+        .unwrap();
+    let ids: Vec<u8> = r.iter().map(|x| x.motor_id).collect();
+    assert_eq!(ids, [1], "servo 3 answered, yet only servo 1's value is returned");
+    sim.shutdown();
+    std::fs::remove_dir_all(&dir).ok();
+}
