@@ -107,7 +107,10 @@ fn typed_present_position_is_radians_on_both_models() {
         assert!((reg.to_si(ticks) - rad).abs() <= std::f64::consts::PI / 4096.0);
     }
     // The models differ where their tables do: the XM430-W350's current unit.
-    assert_eq!(bus.ping(2).unwrap().model, dynamixel::table::XM430_W350_MODEL);
+    assert_eq!(
+        bus.ping(2).unwrap().model,
+        dynamixel::table::XM430_W350_MODEL
+    );
     assert_eq!(bus.read(2, xm430::CURRENT_LIMIT).unwrap(), 1193);
     bus.write(2, xm430::TORQUE_ENABLE, 1).unwrap();
     let goal = xm430::GOAL_POSITION.from_si(0.25).unwrap();

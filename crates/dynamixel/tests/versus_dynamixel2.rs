@@ -113,7 +113,11 @@ fn a_silent_servo_costs_dynamixel2_the_next_servo_and_us_nothing_else() {
         .sync_read_u32(&[1, 2, 3], mx64::PRESENT_POSITION.address)
         .unwrap();
     let ids: Vec<u8> = r.iter().map(|x| x.motor_id).collect();
-    assert_eq!(ids, [1], "servo 3 answered, yet only servo 1's value is returned");
+    assert_eq!(
+        ids,
+        [1],
+        "servo 3 answered, yet only servo 1's value is returned"
+    );
     sim.shutdown();
     std::fs::remove_dir_all(&dir).ok();
 }
