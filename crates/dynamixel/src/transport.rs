@@ -2,11 +2,16 @@
 //! by [`crate::timing`] from the bytes on the wire, the baud rate, the servos' return delay and a
 //! USB allowance (not the flat 34 ms of the official SDK).
 //!
-//! The same [`Bus`] runs over a serial port ([`Serial`], the default) and over the simulated bus
-//! ([`crate::sim::SimBus`] on its virtual clock), so transport tests need no pseudo-terminal and
-//! no sleeps. Allocation-free variants (`*_into`) exist for a 1 kHz control loop; the others
-//! return owned results for tools and tests. A lost port is [`BusError::Disconnected`]; call
-//! [`Bus::reopen`] when it is back.
+//! The same [`Bus`] runs over a serial port (`serial::Serial`, feature `serialport`) and over
+//! the simulated bus (`sim::SimBus` on its virtual clock, feature `sim`), so transport tests
+//! need no pseudo-terminal and no sleeps.
+//!
+//! Registers are read and written typed ([`Bus::read`], [`Bus::write`], [`Bus::sync_read`],
+//! [`Bus::sync_write`], over a [`Register<T>`]), or as bytes at an address for ranges that span
+//! registers and for tools ([`Bus::read_bytes`], [`Bus::write_bytes`],
+//! [`Bus::sync_read_bytes`], [`Bus::bulk_read`], ...). Allocation-free variants (`*_into`)
+//! exist for a 1 kHz control loop; the others return owned results for tools and tests. A lost
+//! port is [`BusError::Disconnected`]; call [`Bus::reopen`] when it is back.
 
 use crate::decoder::{Decoder, Frame};
 use crate::instruction::{

@@ -112,6 +112,15 @@ fn typed_present_position_is_radians_on_both_models() {
         dynamixel::table::XM430_W350_MODEL
     );
     assert_eq!(bus.read(2, xm430::CURRENT_LIMIT).unwrap(), 1193);
+    // Each simulated servo checks writes against its own model's ranges.
+    assert!(bus.write(1, mx64::GOAL_CURRENT, 1500).is_ok());
+    assert!(matches!(
+        bus.write(2, xm430::GOAL_CURRENT, 1500),
+        Err(BusError::Reply {
+            id: 2,
+            error: ReplyError::Refused(dynamixel::ErrorNumber::DataRange)
+        })
+    ));
     bus.write(2, xm430::TORQUE_ENABLE, 1).unwrap();
     let goal = xm430::GOAL_POSITION.from_si(0.25).unwrap();
     bus.write(2, xm430::GOAL_POSITION, goal).unwrap();
