@@ -477,12 +477,7 @@ fn u16_at(p: &[u8], i: usize) -> u16 {
 impl<'a> Instruction<'a> {
     /// Parse from an instruction byte and unstuffed parameters.
     pub fn parse(instruction: u8, p: &'a [u8]) -> Result<Self, Error> {
-        let bad = |reason| {
-            Err(Error::BadParams {
-                instruction,
-                reason,
-            })
-        };
+        let bad = |reason| Err(bad_params(instruction, reason));
         Ok(match instruction {
             code::PING if p.is_empty() => Instruction::Ping,
             code::PING => return bad("ping takes no parameters"),

@@ -520,8 +520,6 @@ pub const RAD_PER_TICK: f64 = 2.0 * PI / TICKS_PER_REV;
 pub const RAD_S_PER_VELOCITY_UNIT: f64 = 0.229 * 2.0 * PI / 60.0;
 /// rad/s^2 per profile acceleration unit (214.577 rev/min^2).
 pub const RAD_S2_PER_ACCELERATION_UNIT: f64 = 214.577 * 2.0 * PI / 3600.0;
-/// Amperes per current unit of the MX-64(2.0) (3.36 mA; other models: [`Model`]).
-pub const AMPERE_PER_CURRENT_UNIT: f64 = mx64::MODEL.ampere_per_current_unit;
 /// Volts per voltage unit.
 pub const VOLT_PER_VOLTAGE_UNIT: f64 = 0.1;
 /// The PWM value of a full duty cycle (the PWM Limit's largest value).
