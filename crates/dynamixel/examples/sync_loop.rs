@@ -136,7 +136,6 @@ pub fn run<P: Clock>(
     Ok(record)
 }
 
-#[allow(dead_code)] // A test includes this file and runs `run` on its own bus.
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (serial, args) = common::serial_from_args()?;
     let ids: Vec<u8> = args.iter().map(|a| a.parse()).collect::<Result<_, _>>()?;

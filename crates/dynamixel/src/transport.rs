@@ -6,7 +6,8 @@
 //! the simulated bus (`sim::SimBus` on its virtual clock, feature `sim`), so transport tests
 //! need no pseudo-terminal and no sleeps.
 //!
-//! Registers are read and written typed ([`Bus::read`], [`Bus::write`], [`Bus::sync_read`],
+//! Registers are read and written typed ([`Bus::read`], [`Bus::read_si`], [`Bus::write`],
+//! [`Bus::sync_read`],
 //! [`Bus::sync_write`], over a [`Register<T>`]), or as bytes at an address for ranges that span
 //! registers and for tools ([`Bus::read_bytes`], [`Bus::write_bytes`],
 //! [`Bus::sync_read_bytes`], [`Bus::bulk_read`], ...). Allocation-free variants (`*_into`)
@@ -668,6 +669,12 @@ impl<P: Port> Bus<P> {
         let b = &mut b[..T::SIZE];
         self.read_bytes(id, reg.address, b)?;
         Ok(reg.get(b).expect("a buffer of the register's size"))
+    }
+
+    /// Read register `reg` of `id` in SI units, by the register's table conversion: radians for
+    /// a position, rad/s for a velocity, amperes in the model's own current unit.
+    pub fn read_si<T: WireValue>(&mut self, id: u8, reg: Register<T>) -> Result<f64, BusError> {
+        Ok(reg.to_si(self.read(id, reg)?))
     }
 
     /// Write `value` to register `reg` of `id` and wait for its status.

@@ -1,5 +1,6 @@
 //! The examples against the simulator: each is included as a module, so its own code runs here.
 
+// Its `main` and the port parsing it shares with the other examples are not called here.
 #[allow(dead_code)]
 #[path = "../examples/sync_loop.rs"]
 mod sync_loop;

@@ -105,6 +105,7 @@ fn typed_present_position_is_radians_on_both_models() {
         let expect = 2048 + (rad * 4096.0 / std::f64::consts::TAU).round() as i32;
         assert_eq!(ticks, expect);
         assert!((reg.to_si(ticks) - rad).abs() <= std::f64::consts::PI / 4096.0);
+        assert_eq!(bus.read_si(id, reg).unwrap(), reg.to_si(ticks));
     }
     // The models differ where their tables do: the XM430-W350's current unit.
     assert_eq!(
@@ -125,7 +126,7 @@ fn typed_present_position_is_radians_on_both_models() {
     let goal = xm430::GOAL_POSITION.from_si(0.25).unwrap();
     bus.write(2, xm430::GOAL_POSITION, goal).unwrap();
     bus.port_mut().advance(Duration::from_millis(800));
-    let at = xm430::PRESENT_POSITION.to_si(bus.read(2, xm430::PRESENT_POSITION).unwrap());
+    let at = bus.read_si(2, xm430::PRESENT_POSITION).unwrap();
     assert!((at - 0.25).abs() < 0.01, "{at} rad");
 }
 

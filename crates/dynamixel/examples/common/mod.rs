@@ -27,7 +27,6 @@ pub fn serial_from_args() -> Result<(Option<Bus<Serial>>, Vec<String>), BusError
 
 /// Simulated servos with `ids` (MX-64(2.0) and XM430-W350 alternately) at `baud`, on the
 /// simulator's virtual clock.
-#[allow(dead_code)] // Not every example simulates at another rate than the factory's.
 pub fn simulated(ids: &[u8], baud: u32) -> Bus<SimBus> {
     let servos: Vec<_> = ids
         .iter()
