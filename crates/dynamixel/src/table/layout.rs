@@ -9,15 +9,21 @@
 ///
 /// ```
 /// mod xm540 {
-///     pub const MODEL: dynamixel::table::Model = dynamixel::table::Model {
+///     // The names the layout uses internally do not collide with the module's own.
+///     use dynamixel::table::{Model, Register};
+///     pub const MODEL: Model = Model {
 ///         name: "XM540-W270",
 ///         number: 1120,
+///         current_limit: 2047,
+///         // The rest of the figures taken from the XM430-W350 for this example.
 ///         ..dynamixel::table::xm430::MODEL
 ///     };
 ///     dynamixel::x_series_layout!();
+///     pub const GOAL: Register<i32> = GOAL_POSITION;
 /// }
 /// assert_eq!(xm540::MODEL_NUMBER.default, 1120);
-/// assert_eq!(xm540::GOAL_POSITION.address, 116);
+/// assert_eq!(xm540::GOAL.address, 116);
+/// assert_eq!(xm540::TABLE.by_name("current limit").unwrap().default, 2047);
 /// ```
 #[macro_export]
 macro_rules! x_series_layout {
@@ -140,25 +146,30 @@ macro_rules! x_series_layout {
         $(#[$doc:meta])*
         $NAME:ident: $t:ty = ($name:literal, $address:literal, $access:ident, $range:expr, $default:expr, $unit:ident);
     )*) => {
-        #[allow(unused_imports)]
-        use $crate::table::{
-            operating_mode, Access::{Read as R, ReadWrite as RW}, ControlTable, Range,
-            Range::Span, Register, Unit,
-        };
-        /// This model's current unit.
-        const CURRENT: Unit = Unit::current(MODEL.ampere_per_current_unit);
-        $(
-            $(#[$doc])*
-            pub const $NAME: Register<$t> =
-                Register::new($name, $address, $access, $range, $default, $crate::x_series_layout!(@unit $unit));
-        )*
-        /// Every named register, by address.
-        pub const ALL: &[Register] = &[$($NAME.erase()),*];
-        /// The model and its registers.
-        pub const TABLE: ControlTable = ControlTable {
-            model: MODEL,
-            registers: ALL,
-        };
+        // The registers are laid out in a module of their own, so that the names the layout
+        // uses do not collide with the invoking module's, and re-exported from it.
+        mod x_series_registers {
+            use super::MODEL;
+            use $crate::table::{
+                operating_mode, Access::{Read as R, ReadWrite as RW}, ControlTable, Range,
+                Range::Span, Register, Unit,
+            };
+            /// This model's current unit.
+            const CURRENT: Unit = Unit::current(MODEL.ampere_per_current_unit);
+            $(
+                $(#[$doc])*
+                pub const $NAME: Register<$t> =
+                    Register::new($name, $address, $access, $range, $default, $crate::x_series_layout!(@unit $unit));
+            )*
+            /// Every named register, by address.
+            pub const ALL: &[Register] = &[$($NAME.erase()),*];
+            /// The model and its registers.
+            pub const TABLE: ControlTable = ControlTable {
+                model: MODEL,
+                registers: ALL,
+            };
+        }
+        pub use x_series_registers::*;
     };
     (@unit CURRENT) => { CURRENT };
     (@unit $unit:ident) => { Unit::$unit };
