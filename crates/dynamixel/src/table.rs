@@ -8,10 +8,10 @@
 //! [`Register`] (`Register<Untyped>`) is what a table lists and a tool looks up by name.
 //!
 //! The X-series and the MX(2.0) firmware share one control table layout:
-//! [`x_series_layout!`](crate::x_series_layout) describes it once, and each model is data (a [`Model`]) laid out by it: [`mx64`] for the MX-64(2.0) and
-//! [`xm430`] for the XM430-W350 (docs/reference.md, *MX-64(2.0) control table*). Both have the
-//! same addresses, sizes and access; they differ in model number, current unit, limits and a few
-//! factory defaults.
+//! [`x_series_layout!`](crate::x_series_layout) describes it once, and each model is data (a
+//! [`Model`]) laid out by it: [`mx64`] for the MX-64(2.0) and [`xm430`] for the XM430-W350
+//! (docs/reference.md, *MX-64(2.0) control table*). Both have the same addresses, sizes and
+//! access; they differ in model number, current unit, limits and a few factory defaults.
 //!
 //! Angles follow one convention: radians, with tick 2048 (the middle of a turn) at 0 rad,
 //! positive in the servo's positive (counter-clockwise) direction (docs/reference.md, *Units*).

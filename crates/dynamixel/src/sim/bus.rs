@@ -385,7 +385,7 @@ impl SimBus {
                     }
                 }
             }
-            // Not supported by the MX(2.0) firmware: ignored (they are broadcast, so never answered).
+            // Not simulated: ignored (they are broadcast, so never answered).
             Instruction::FastSyncRead { .. } | Instruction::FastBulkRead(_) => {}
             ins => {
                 let mut order: Vec<u8> = self
