@@ -739,6 +739,15 @@ mod tests {
         fn velocity_round_trip(v in -1023i32..=1023) {
             prop_assert_eq!(mx64::GOAL_VELOCITY.from_si(velocity_to_rad_s(v)), Ok(v));
         }
+        /// Every register of both tables: a raw value in its range, to SI and back, is itself.
+        #[test]
+        fn every_register_converts_to_si_and_back(pick in any::<prop::sample::Index>(), at in 0.0f64..=1.0) {
+            let all: Vec<&Register> = mx64::TABLE.registers.iter().chain(xm430::TABLE.registers).collect();
+            let r = all[pick.index(all.len())];
+            let (lo, hi) = (r.range.min(), r.range.max());
+            let raw = lo + ((hi - lo) as f64 * at) as i64;
+            prop_assert_eq!(r.unit.to_raw(r.unit.to_si(raw), lo, hi), Ok(raw), "{}", r.name);
+        }
         #[test]
         fn current_round_trip_on_both_models(i in -1193i16..=1193) {
             for r in [mx64::GOAL_CURRENT, xm430::GOAL_CURRENT] {
