@@ -3,7 +3,8 @@
 //! costs that tick its deadline, not the others' values).
 //!
 //! `cargo run -p dynamixel --example sync_loop -- /dev/ttyUSB0 4000000 1 2 3 4` moves real
-//! servos (0.5 rad sine at 0.5 Hz around the centre, for 2 s: keep the horns free). Without a
+//! servos (0.5 rad sine at 0.5 Hz around the centre, for 2 s: keep the horns free), and sets
+//! their Return Delay Time to 0 first (an EEPROM register: it stays so). Without a
 //! port argument it drives simulated servos 1-4 at 4 Mbps on the simulator's virtual clock, so
 //! 2 s of control take a fraction of that. At 1 Mbps four servos do not fit a millisecond (a
 //! 34-byte write, an 18-byte read and four 15-byte replies are 1.1 ms on the wire).
