@@ -479,7 +479,7 @@ pub mod xm430 {
         firmware: 0x30,
         ampere_per_current_unit: 0.00269,
         current_limit: 1193,
-        velocity_limit: 200,
+        velocity_limit: 350,
         position_p_gain: 800,
         stall_torque: 4.1,
         stall_current: 2.3,
