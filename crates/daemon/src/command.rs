@@ -32,8 +32,12 @@ pub enum Command {
         /// On or off.
         enabled: bool,
     },
-    /// Replace a joint's shaper live ([`Command::shaper_design`], [`Command::shaper_type`]).
+    /// Replace a joint's shaper live ([`Command::shaper_design`], [`Command::shaper_type`]); on
+    /// a joint with a scheduled shaper this replaces the schedule until
+    /// [`Command::FollowSchedule`].
     ShaperDesign(ShaperDesign),
+    /// A joint's shaper follows its configured schedule again ([`Command::follow_schedule`]).
+    FollowSchedule(JointIndex),
     /// Torque on (moving from the present position) or off.
     Torque(bool),
     /// Hold where the arm is and drop queued moves, notes and timetagged commands.
@@ -246,6 +250,19 @@ impl Command {
             kind,
             params: DesignParams::Given { wn, zeta, impulses },
         }))
+    }
+
+    /// Back to the joint's configured schedule (`/arm/{joint}/shaper s schedule`), refused for a
+    /// joint that has none.
+    pub fn follow_schedule(cfg: &Config, joint: JointIndex) -> Result<Command, Rejected> {
+        let j = cfg.joint(joint);
+        if j.shaper.and_then(|s| s.schedule).is_none() {
+            return Err(Rejected(format!(
+                "joint {} has no shaper.schedule in the config to follow",
+                j.name
+            )));
+        }
+        Ok(Command::FollowSchedule(joint))
     }
 
     /// A change of a joint's shaper type that keeps the mode the joint runs when the command is

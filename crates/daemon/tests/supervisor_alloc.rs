@@ -1,5 +1,6 @@
-//! The supervisor (with the control core inside it) allocates nothing after construction: 10 000
-//! ticks over the fake link through every fault it reacts to, counted by a global allocator that
+//! The supervisor (with the control core inside it) allocates nothing after construction: 11 000
+//! ticks over the fake link through every fault it reacts to, notes, scheduled shaper redesigns
+//! and the exit's rest move (whose redesign for the rest pose hands over mid-move), counted by a global allocator that
 //! counts this thread's allocations while the loop runs. Its own test binary, so that nothing
 //! else shares the allocator.
 
@@ -52,7 +53,7 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 #[test]
-fn ten_thousand_ticks_with_faults_allocate_nothing() {
+fn eleven_thousand_ticks_with_faults_allocate_nothing() {
     let cfg = Config::builtin_sim();
     let ids: Vec<u8> = cfg.joints.iter().map(|j| j.id).collect();
     let core = ControlCore::new(&cfg, ClockOffset::default()).unwrap();
@@ -71,7 +72,7 @@ fn ten_thousand_ticks_with_faults_allocate_nothing() {
 
     COUNTING.with(|c| c.set(true));
     let mut now = 1_000_000;
-    for k in 0..10_000u64 {
+    for k in 0..11_000u64 {
         match k {
             2000 => link.plug(false),
             2600 => link.plug(true),

@@ -257,6 +257,38 @@ pub struct ShaperConfig {
     /// The designed impulses, so that nothing downstream designs again or fails.
     #[serde(skip)]
     pub impulses: Impulses,
+    /// How the design follows another joint's angle (`wn` and `zeta` above are then the
+    /// design at that joint's angle 0); `None`: one design at every pose.
+    pub schedule: Option<ShaperSchedule>,
+}
+
+/// A shaper scheduled by the pose: the mount's inertia changes with another joint's angle `q`
+/// (the elbow's, for the shoulder), `J(q) = J0 (1 + coupling cos q) / (1 + coupling)`, so the
+/// mode the shaper is designed for is `wn(q) = wn sqrt((1 + coupling) / (1 + coupling cos q))`,
+/// `zeta(q) = zeta + zeta_slope q` (`thirdarm ident` fits both from a calibration log).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ShaperSchedule {
+    /// The joint whose angle sets the mode.
+    pub joint: JointIndex,
+    /// `b / a` of `J(q) = a + b cos q`, in (-1, 1).
+    pub coupling: f64,
+    /// How the damping ratio changes with the angle (1/rad).
+    pub zeta_slope: f64,
+}
+
+impl ShaperSchedule {
+    /// The mode to design for at angle `q`, from the design `wn0`, `zeta0` at angle 0.
+    pub fn mode_at(&self, wn0: f64, zeta0: f64, q: f64) -> (f64, f64) {
+        (
+            wn0 * wn_factor(self.coupling, q),
+            zeta0 + self.zeta_slope * q,
+        )
+    }
+}
+
+/// `wn(q) / wn(0)` of a mode whose inertia goes as `1 + coupling cos q` at constant stiffness.
+pub fn wn_factor(coupling: f64, q: f64) -> f64 {
+    ((1.0 + coupling) / (1.0 + coupling * q.cos())).sqrt()
 }
 
 /// One `[[note]]`: what a MIDI note does.
@@ -331,18 +363,18 @@ pub struct SimArmLinks {
 }
 
 impl SimArmLinks {
-    /// `J(q) / J(0)` at elbow angle `q`.
-    pub fn inertia_ratio(&self, q: f64) -> f64 {
+    /// `b / a` of `J(q) = a + b cos q`: how strongly the elbow couples into the inertia.
+    pub fn coupling(&self) -> f64 {
         let ((m1, l1), (m2, l2)) = (self.upper, self.fore);
         let a = m1 * l1 * l1 / 3.0 + m2 * (l1 * l1 + l2 * l2 / 3.0);
         let b = m2 * l1 * l2;
-        (a + b * q.cos()) / (a + b)
+        b / a
     }
 
     /// The mount's natural frequency and damping ratio at elbow angle `q`, from the collinear
     /// pose's `wn0` and `zeta0`.
     pub fn mount_at(&self, q: f64, wn0: f64, zeta0: f64) -> (f64, f64) {
-        let f = self.inertia_ratio(q).recip().sqrt();
+        let f = wn_factor(self.coupling(), q);
         (wn0 * f, zeta0 * f)
     }
 }

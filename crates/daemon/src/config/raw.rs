@@ -91,6 +91,16 @@ pub(super) struct RawShaper {
     pub zeta: S<f64>,
     pub vtol: Option<S<f64>>,
     pub enabled: Option<S<bool>>,
+    pub schedule: Option<S<RawSchedule>>,
+}
+
+/// A shaper's `schedule = { ... }`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSchedule {
+    pub joint: S<String>,
+    pub coupling: S<f64>,
+    pub zeta_slope: Option<S<f64>>,
 }
 
 /// One `[[note]]`.

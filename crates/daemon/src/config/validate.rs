@@ -15,8 +15,8 @@ use super::raw::{RawConfig, RawJoint, RawNote, RawShaper, S};
 use super::shaping::{design, ParamError};
 use super::{
     BusConfig, BusPort, Config, ConfigError, IpRange, Joint, JointIndex, LogConfig, LoopConfig,
-    Note, OscConfig, SafetyConfig, Settings, ShaperConfig, SimArmLinks, SimConfig, Strike,
-    MAX_JOINTS, SERVO_BAUDS,
+    Note, OscConfig, SafetyConfig, Settings, ShaperConfig, ShaperSchedule, SimArmLinks, SimConfig,
+    Strike, MAX_JOINTS, SERVO_BAUDS,
 };
 use shaper::{Family, ShaperType, DEFAULT_VTOL};
 
@@ -397,7 +397,81 @@ impl Ctx<'_> {
             }
             joints.push(j);
         }
+        for (i, rj) in raw.iter().enumerate() {
+            let Some(rs) = rj.get_ref().shaper.as_ref() else {
+                continue;
+            };
+            if let Some(sch) = &rs.get_ref().schedule {
+                let schedule = self.schedule(&joints, i, sch, lp)?;
+                if let Some(s) = joints[i].shaper.as_mut() {
+                    s.schedule = Some(schedule);
+                }
+            }
+        }
         Ok(joints)
+    }
+
+    /// Joint `i`'s shaper schedule: the joint it follows, and every design over that joint's
+    /// limits one the shaper can run (the mode's extremes lie at the limits and at angle 0).
+    fn schedule(
+        &self,
+        joints: &[Joint],
+        i: usize,
+        sch: &S<super::raw::RawSchedule>,
+        lp: &LoopConfig,
+    ) -> Result<ShaperSchedule> {
+        let r = sch.get_ref();
+        let name = &joints[i].name;
+        let key = |k: &str| format!("joint {name}: shaper.schedule.{k}");
+        let joint = self.joint_ref(&key("joint"), &r.joint, joints)?;
+        if joint.get() == i {
+            return Err(self.err(
+                r.joint.span(),
+                format!("{}: a joint's shaper cannot follow its own angle; name the joint that bends the arm (elbow)", key("joint")),
+            ));
+        }
+        let coupling = *r.coupling.get_ref();
+        if !(coupling.is_finite() && coupling.abs() < 1.0) {
+            return Err(self.err(
+                r.coupling.span(),
+                format!("{} = {coupling} is out of range: allowed (-1, 1) (the inertia 1 + coupling cos q must stay positive)", key("coupling")),
+            ));
+        }
+        let zeta_slope = self.num(
+            &key("zeta_slope"),
+            or_default(&r.zeta_slope, 0.0, &sch.span()),
+            -1.0,
+            1.0,
+            " /rad",
+        )?;
+        let schedule = ShaperSchedule {
+            joint,
+            coupling,
+            zeta_slope,
+        };
+        let Some(s) = joints[i].shaper else {
+            return Ok(schedule);
+        };
+        let follows = &joints[joint.get()];
+        for q in [
+            follows.min,
+            follows.max,
+            0.0f64.clamp(follows.min, follows.max),
+        ] {
+            let (wn, zeta) = schedule.mode_at(s.wn, s.zeta, q);
+            design(s.kind, wn, zeta, s.vtol, lp.rate_hz).map_err(|e| {
+                self.err(
+                    sch.span(),
+                    format!(
+                        "joint {name}: shaper.schedule at {} = {q} rad asks for wn = {wn:.3} rad/s, zeta = {zeta:.4}: {}; narrow the schedule or {}'s limits",
+                        follows.name,
+                        e.message(),
+                        follows.name
+                    ),
+                )
+            })?;
+        }
+        Ok(schedule)
     }
 
     fn joint(&self, rj: &S<RawJoint>, lp: &LoopConfig) -> Result<Joint> {
@@ -514,6 +588,7 @@ impl Ctx<'_> {
             self.err(span, format!("joint {joint}: {}", e.message()))
         })?;
         let enabled = r.enabled.as_ref().is_none_or(|e| *e.get_ref());
+        // The schedule names another joint: resolved once every joint is read (`schedules`).
         Ok(ShaperConfig {
             kind,
             wn,
@@ -521,6 +596,7 @@ impl Ctx<'_> {
             vtol,
             enabled,
             impulses,
+            schedule: None,
         })
     }
 

@@ -23,7 +23,7 @@ use super::event::{Fault, JointIx, RtEvent};
 use super::ramp::Ramp;
 use super::schedule::{Action, ClockOffset, Landing, Schedule};
 use crate::command::{Command, DesignParams, Note, ShaperDesign};
-use crate::config::{self, Config, JointIndex, ShaperType};
+use crate::config::{self, Config, JointIndex, ShaperSchedule, ShaperType};
 use crate::telemetry::Telemetry;
 
 /// The longest shaper a joint's delay line holds, s: ZVDDD (two damped periods) at the lowest
@@ -81,19 +81,28 @@ struct JointCore {
     active: ActiveShaper,
     /// A change is handing over.
     changing: bool,
+    /// How the design follows another joint's angle, and the configured design it scales (at
+    /// that joint's angle 0).
+    schedule: Option<(ShaperSchedule, ActiveShaper)>,
+    /// The schedule is in force (a live redesign suspends it until it is asked for again).
+    following: bool,
     out: JointOutput,
 }
 
 impl JointCore {
     /// Predicted time from a move's start at `from` until the servo's measured position
-    /// arrives at `to`: the ramp, the shaper's delay and the joint's tracking lag.
-    fn move_time(&self, from: f64, to: f64, velocity: f64) -> f64 {
-        let shaping = if self.shaper.is_enabled() {
-            self.shaper.delay()
-        } else {
-            0.0
-        };
+    /// arrives at `to`, when the shaper then delays by `shaping` (s): the ramp, the shaper's
+    /// delay and the joint's tracking lag.
+    fn move_time(&self, from: f64, to: f64, velocity: f64, shaping: f64) -> f64 {
         Ramp::duration(from, to, velocity) + shaping + self.lag_s
+    }
+
+    /// The mode a move with the scheduling joint at `q` is shaped for, when the joint follows
+    /// a schedule.
+    fn scheduled_mode(&self, q: f64) -> Option<(ShaperType, f64, f64)> {
+        let (s, base) = self.schedule.filter(|_| self.following)?;
+        let (wn, zeta) = s.mode_at(base.wn, base.zeta, q);
+        Some((base.kind?, wn, zeta))
     }
 
     /// Record what a change did: one the shaper applies becomes active on the first tick with
@@ -168,12 +177,32 @@ impl ControlCore {
                 design,
                 active: design,
                 changing: false,
+                schedule: j.shaper.and_then(|s| s.schedule).map(|s| (s, design)),
+                following: true,
                 out: JointOutput {
                     reference: j.rest,
                     shaped: j.rest,
                     goal: j.rest,
                 },
             });
+        }
+        // A scheduled shaper starts designed for where its scheduling joint rests.
+        for i in 0..joints.len() {
+            let Some((s, _)) = joints[i].schedule else {
+                continue;
+            };
+            let q = joints[s.joint.get()].rest;
+            let j = &mut joints[i];
+            if let Some((kind, wn, zeta)) = j.scheduled_mode(q) {
+                j.shaper
+                    .redesign(kind.design_with_tolerance(wn, zeta, j.vtol)?)?;
+                j.design = ActiveShaper {
+                    wn,
+                    zeta,
+                    ..j.design
+                };
+                j.active = j.design;
+            }
         }
         Ok(ControlCore {
             dt: 1.0 / rate,
@@ -320,8 +349,12 @@ impl ControlCore {
         self.contacts.clear();
         for i in 0..self.joints.len() {
             let rest = self.joints[i].rest;
+            self.joints[i].planned = rest;
+        }
+        for i in 0..self.joints.len() {
+            self.follow_pose(i, &[], emit);
+            let rest = self.joints[i].rest;
             self.move_to(i, rest, None, emit);
-            self.joints[i].planned = self.joints[i].ramp.target();
         }
     }
 
@@ -373,8 +406,93 @@ impl ControlCore {
         }
     }
 
+    /// The scheduling joint's angle once `pose` is reached (its pose angle, or where it will be).
+    fn schedule_angle(&self, s: &ShaperSchedule, pose: &[(JointIndex, f64)]) -> f64 {
+        pose.iter()
+            .find(|&&(j, _)| j == s.joint)
+            .map_or(self.joints[s.joint.get()].planned, |&(_, a)| a)
+    }
+
+    /// How long joint `i`'s shaper will delay a move that ends in `pose`: its scheduled design
+    /// for that pose when it follows a schedule, else the design it runs.
+    fn shaping_for(&self, i: usize, pose: &[(JointIndex, f64)]) -> f64 {
+        let j = &self.joints[i];
+        if !j.shaper.is_enabled() {
+            return 0.0;
+        }
+        j.schedule
+            .and_then(|(s, _)| j.scheduled_mode(self.schedule_angle(&s, pose)))
+            .and_then(|(kind, wn, zeta)| kind.design_with_tolerance(wn, zeta, j.vtol).ok())
+            .map_or(j.shaper.delay(), |imp| imp.duration())
+    }
+
+    /// A move of joint `i` starts with its scheduling joint headed for `q`: when it follows a
+    /// schedule, design its shaper for that pose first (exactly at rest, handed over without a
+    /// jump while an earlier move still drains).
+    fn follow(&mut self, i: usize, q: f64, emit: &mut dyn FnMut(RtEvent)) {
+        let j = &self.joints[i];
+        let Some((kind, wn, zeta)) = j.scheduled_mode(q) else {
+            return;
+        };
+        if j.design.kind == Some(kind) && j.design.wn == wn && j.design.zeta == zeta {
+            return;
+        }
+        let done = kind
+            .design_with_tolerance(wn, zeta, j.vtol)
+            .map_err(|_| Fault::ShaperRefused)
+            .and_then(|impulses| self.install(i, kind, wn, zeta, impulses, emit));
+        if let Err(fault) = done {
+            emit(RtEvent::Fault {
+                joint: Some(i as JointIx),
+                fault,
+            });
+        }
+    }
+
+    /// Joint `i`'s scheduled shaper, for a move with the pose `pose` (its own angle aside).
+    fn follow_pose(&mut self, i: usize, pose: &[(JointIndex, f64)], emit: &mut dyn FnMut(RtEvent)) {
+        if let Some((s, _)) = self.joints[i].schedule {
+            let q = self.schedule_angle(&s, pose);
+            self.follow(i, q, emit);
+        }
+    }
+
+    /// Run `impulses` (designed for `kind` at `wn`, `zeta`) on joint `i` from the next tick,
+    /// without a jump, and report the change.
+    fn install(
+        &mut self,
+        i: usize,
+        kind: ShaperType,
+        wn: f64,
+        zeta: f64,
+        impulses: Impulses,
+        emit: &mut dyn FnMut(RtEvent),
+    ) -> Result<(), Fault> {
+        let j = &mut self.joints[i];
+        let change = j
+            .shaper
+            .redesign(impulses)
+            .map_err(|_| Fault::ShaperTooLong)?;
+        j.design = ActiveShaper {
+            kind: Some(kind),
+            wn,
+            zeta,
+            enabled: j.shaper.is_enabled(),
+        };
+        j.changed(change);
+        emit(RtEvent::ShaperChange {
+            joint: i as JointIx,
+            enabled: j.design.enabled,
+            shaper: kind.name(),
+            wn,
+            zeta,
+        });
+        Ok(())
+    }
+
     /// Redesign a joint's shaper live: with the impulses designed outside the control thread, or
-    /// (type only) designed here at the mode the joint runs now.
+    /// (type only) designed here at the mode the joint runs now. It replaces a schedule until
+    /// the joint is told to follow it again.
     fn redesign(&mut self, d: &ShaperDesign, emit: &mut dyn FnMut(RtEvent)) -> Result<(), Fault> {
         let i = d.joint().get();
         let j = &mut self.joints[i];
@@ -392,24 +510,8 @@ impl ControlCore {
                 (wn, zeta, impulses)
             }
         };
-        let change = j
-            .shaper
-            .redesign(impulses)
-            .map_err(|_| Fault::ShaperTooLong)?;
-        j.design = ActiveShaper {
-            kind: Some(d.kind()),
-            wn,
-            zeta,
-            enabled: j.shaper.is_enabled(),
-        };
-        j.changed(change);
-        emit(RtEvent::ShaperChange {
-            joint: i as JointIx,
-            enabled: j.design.enabled,
-            shaper: d.kind().name(),
-            wn,
-            zeta,
-        });
+        self.install(i, d.kind(), wn, zeta, impulses, emit)?;
+        self.joints[i].following = false;
         Ok(())
     }
 
@@ -428,13 +530,15 @@ impl ControlCore {
             .iter()
             .map(|&(j, a)| {
                 let jc = &self.joints[j.get()];
-                jc.move_time(jc.planned, a, jc.max_velocity)
+                let shaping = self.shaping_for(j.get(), &m.pose);
+                jc.move_time(jc.planned, a, jc.max_velocity, shaping)
             })
             .fold(0.0, f64::max);
         // The stick strikes from where it will be (it comes back there after each strike).
         let strike_lead = m.strike.map_or(0.0, |s| {
             let jc = &self.joints[s.joint.get()];
-            jc.move_time(jc.planned, s.contact, jc.max_velocity)
+            let shaping = self.shaping_for(s.joint.get(), &m.pose);
+            jc.move_time(jc.planned, s.contact, jc.max_velocity, shaping)
         });
         for &(j, a) in &m.pose {
             self.joints[j.get()].planned = a;
@@ -521,8 +625,14 @@ impl ControlCore {
         match command {
             Command::MoveTo(m) => {
                 let j = m.joint().get();
+                self.follow_pose(j, &[], emit);
                 self.move_to(j, m.angle(), m.velocity(), emit);
                 self.joints[j].planned = self.joints[j].ramp.target();
+            }
+            Command::FollowSchedule(joint) => {
+                let i = joint.get();
+                self.joints[i].following = true;
+                self.follow_pose(i, &[], emit);
             }
             Command::Note(n) => self.note(n, None, now, emit),
             Command::ShaperEnable { joint, enabled } => self.set_shaping(joint, enabled, emit),
@@ -584,8 +694,16 @@ impl ControlCore {
     fn run_action(&mut self, action: Action, emit: &mut dyn FnMut(RtEvent)) {
         match action {
             Action::Pose { note, .. } => {
-                for k in 0..self.notes[note as usize].pose.len() {
-                    let (j, a) = self.notes[note as usize].pose[k];
+                let n = note as usize;
+                // Each scheduled shaper is designed for the pose before its move starts.
+                for k in 0..self.notes[n].pose.len() {
+                    let j = self.notes[n].pose[k].0.get();
+                    let pose = std::mem::take(&mut self.notes[n].pose);
+                    self.follow_pose(j, &pose, emit);
+                    self.notes[n].pose = pose;
+                }
+                for k in 0..self.notes[n].pose.len() {
+                    let (j, a) = self.notes[n].pose[k];
                     self.move_to(j.get(), a, None, emit);
                 }
             }
@@ -953,10 +1071,18 @@ mod tests {
         }
         let played = played(&ev);
         assert_eq!(played.len(), 1, "{played:?}");
-        // Pose lead: 0.35 rad at 3.45 rad/s + 0.6564 s of ZVD + the shoulder's 32 ms of lag =
-        // 0.790 s; due at 0.1 s, so 0.690 s late for a servo as late as the config says. This
-        // one follows at once: it meets the head the stick's 31 ms of lag sooner.
-        assert!((played[0].1 - (0.690 - 0.031)).abs() < 0.002, "{played:?}");
+        // Pose lead: 0.35 rad at 3.45 rad/s + the ZVD scheduled for the snare's elbow (0.2 rad)
+        // + the shoulder's lag; due at 0.1 s, so that much late for a servo as late as the
+        // config says. This one follows at once: it meets the head the stick's lag sooner.
+        let (sh, st) = (
+            cfg.joint(JointIndex::new(0)),
+            cfg.joint(JointIndex::new(stick)),
+        );
+        let s = sh.shaper.unwrap();
+        let (wn, zeta) = s.schedule.unwrap().mode_at(s.wn, s.zeta, 0.2);
+        let zvd = ShaperType::Zvd.design(wn, zeta).unwrap().duration();
+        let late = 0.35 / 3.45 + zvd + sh.lag_s() - 0.1 - st.lag_s();
+        assert!((played[0].1 - late).abs() < 0.002, "{played:?} vs {late}");
     }
 
     /// A crash then a closed hi-hat, both scheduled at once (one bundle): the hi-hat's pose is

@@ -203,18 +203,21 @@ impl Decoder {
                         "{addr} expects s [f f] (type, or type, wn and zeta), got 2 arguments"
                     ));
                 }
-                let kind: ShaperType = string(a, 0, "type")
-                    .map_err(ctx)?
-                    .parse()
-                    .map_err(|e| format!("{addr}: {e}"))?;
-                if a.len() == 1 {
-                    // Keeps the wn and zeta the joint runs when the core applies it.
-                    Command::shaper_type(joint, kind)
+                let name = string(a, 0, "type").map_err(ctx)?;
+                if name == "schedule" && a.len() == 1 {
+                    // Back to the configured schedule, which a live design replaced.
+                    Command::follow_schedule(&self.cfg, joint).map_err(|r| ctx(r.0))?
                 } else {
-                    let wn = float(a, 1, "wn").map_err(ctx)?;
-                    let zeta = float(a, 2, "zeta").map_err(ctx)?;
-                    Command::shaper_design(&self.cfg, joint, kind, wn, zeta)
-                        .map_err(|r| ctx(r.0))?
+                    let kind: ShaperType = name.parse().map_err(|e| format!("{addr}: {e}"))?;
+                    if a.len() == 1 {
+                        // Keeps the wn and zeta the joint runs when the core applies it.
+                        Command::shaper_type(joint, kind)
+                    } else {
+                        let wn = float(a, 1, "wn").map_err(ctx)?;
+                        let zeta = float(a, 2, "zeta").map_err(ctx)?;
+                        Command::shaper_design(&self.cfg, joint, kind, wn, zeta)
+                            .map_err(|r| ctx(r.0))?
+                    }
                 }
             }
             ["imu", j, "angle"] => {
