@@ -32,6 +32,9 @@ enum Command {
     Ident(cmd::ident::Args),
     /// Log files: recover a crashed run's log into a complete MCAP file.
     Log(cmd::log::Args),
+    /// What a run did, from its log: moves (time penalty, residual vibration), notes
+    /// (lateness), loop and bus counts, faults, rejected OSC; per-move SVG plots.
+    Report(cmd::report::Args),
 }
 
 /// How a subcommand failed, which decides the exit code.
@@ -72,6 +75,7 @@ pub fn main() -> ExitCode {
         Command::Shaper(a) => cmd::shaper::run(a),
         Command::Ident(a) => cmd::ident::run(a),
         Command::Log(a) => cmd::log::run(a),
+        Command::Report(a) => cmd::report::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

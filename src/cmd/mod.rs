@@ -4,6 +4,7 @@ pub mod check_config;
 pub mod dxl;
 pub mod ident;
 pub mod log;
+pub mod report;
 pub mod run;
 pub mod shaper;
 pub mod sim;
