@@ -4,6 +4,7 @@
 #![allow(dead_code)] // each test file uses a different subset
 
 pub mod process;
+pub mod tools;
 
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
@@ -144,6 +145,20 @@ impl SimDaemon {
     /// Every OSC reply received since the last call.
     pub fn drain_replies(&self) -> Vec<OscMessage> {
         std::mem::take(&mut *self.replies.lock().unwrap())
+    }
+
+    /// Wait at most `timeout` for a reply that `pred` accepts, adding every reply received to
+    /// `seen`; whether one came.
+    pub fn wait_reply(
+        &self,
+        timeout: Duration,
+        seen: &mut Vec<OscMessage>,
+        pred: impl Fn(&OscMessage) -> bool,
+    ) -> bool {
+        wait_for(timeout, || {
+            seen.extend(self.drain_replies());
+            seen.iter().any(&pred)
+        })
     }
 }
 

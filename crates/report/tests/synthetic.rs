@@ -39,9 +39,8 @@ fn log(chunk: u64) -> Vec<u8> {
     let config = serde_json::json!({"joints": [{"name": "shoulder",
         "shaper": {"type": "zvd", "wn": 9.62, "zeta": 0.1, "vtol": 0.05, "enabled": true}}]});
     w.config(ns(0), &ConfigMsg(config)).unwrap();
-    let ramp = |ms: u64, from: u64, len: u64| {
-        (ms.saturating_sub(from) as f64 / len as f64).min(1.0)
-    };
+    let ramp =
+        |ms: u64, from: u64, len: u64| (ms.saturating_sub(from) as f64 / len as f64).min(1.0);
     for ms in 0..6000u64 {
         if ms == 1000 {
             let m = EventMsg::Move {
