@@ -101,7 +101,10 @@ fn pd_plays_the_example_patch() {
         })
         .collect();
     let played: Vec<i32> = report.notes.iter().map(|n| n.note).collect();
-    assert_eq!(played, PATTERN, "the log's played notes; Pd printed {printed:#?}");
+    assert_eq!(
+        played, PATTERN,
+        "the log's played notes; Pd printed {printed:#?}"
+    );
     assert_eq!(heard.len(), PATTERN.len(), "Pd printed {printed:#?}");
     for (n, (note, lateness)) in report.notes.iter().zip(&heard) {
         assert_eq!(n.note, *note);
@@ -136,7 +139,10 @@ fn pd_plays_the_example_patch() {
     assert_eq!((shaped.from, shaped.to), (0.0, 1.0), "{shaped:?}");
     assert!(shaped.shaping.enabled);
     let penalty = shaped.penalty_s.expect("the shaped command settled");
-    assert!((0.655..0.706).contains(&penalty), "ZVD's 0.656 s: {penalty}");
+    assert!(
+        (0.655..0.706).contains(&penalty),
+        "ZVD's 0.656 s: {penalty}"
+    );
     let settled = shaped.residual.as_ref().unwrap();
     eprintln!(
         "from Pd: unshaped residual {:.2} % peak, shaped {:.2} % peak, penalty {penalty:.3} s",

@@ -56,3 +56,21 @@ pub fn python_with(module: &str, pip_package: &str) -> Option<String> {
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
+
+/// Debian's own Python (`/usr/bin/python3`, where `apt-get install python3-X` puts modules) if it
+/// imports `module`; else [`missing`] (with the Debian package to install).
+pub fn debian_python_with(module: &str, package: &str) -> Option<String> {
+    let python = "/usr/bin/python3";
+    let ok = Command::new(python)
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        Some(python.into())
+    } else {
+        missing(
+            &format!("{python} with `{module}`"),
+            &format!("`apt-get install {package}`"),
+        )
+    }
+}
