@@ -129,8 +129,7 @@ fn the_max_patch_sends_only_what_the_daemon_accepts() {
 
 #[test]
 fn the_supercollider_example_sends_only_what_the_daemon_accepts() {
-    let text =
-        std::fs::read_to_string(repo().join("examples/supercollider/thirdarm.scd")).unwrap();
+    let text = std::fs::read_to_string(repo().join("examples/supercollider/thirdarm.scd")).unwrap();
     let d = decoder();
     let mut checked = 0;
     for call in text.split("sendMsg(").skip(1) {
