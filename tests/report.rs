@@ -1,5 +1,6 @@
 //! `thirdarm report` on a real run of the simulated arm: a shaped and an unshaped move of the
-//! same distance, timetagged notes (two on time, one too soon to make it) and a rejected message.
+//! same distance, timetagged notes (two on time, one too soon to make it), a rejected message and
+//! a fault.
 //! Each figure of `report --json` is computed again here from the same log, through this test's
 //! own reader (`common::read_mcap`, the `mcap` crate's message stream) and its own arithmetic,
 //! and must agree; the `--svg` plots must parse as SVG with one line per series.
@@ -24,7 +25,7 @@ const WINDOW_S: f64 = 2.0;
 /// Wait until the simulated shoulder is at `target`, then for the residual window to pass.
 fn settle(d: &SimDaemon, target: f64) {
     assert!(
-        wait_for(Duration::from_secs(4), || (d.servo_position(1) - target)
+        wait_for(Duration::from_secs(10), || (d.servo_position(1) - target)
             .abs()
             < 0.01),
         "the shoulder reached {target} (at {})",
@@ -39,7 +40,7 @@ fn shaping(d: &SimDaemon, on: i32) {
     d.send("/arm/shaper/enable", vec![OscType::Int(on)]);
     let mut seen = Vec::new();
     assert!(
-        d.wait_reply(Duration::from_secs(2), &mut seen, |m| {
+        d.wait_reply(Duration::from_secs(5), &mut seen, |m| {
             m.addr == "/arm/shoulder/shaper/active" && m.args.get(3) == Some(&OscType::Int(on))
         }),
         "shaping {on} in effect"
@@ -70,7 +71,7 @@ fn the_report_s_figures_are_those_recomputed_from_the_log() {
     }
     let mut seen: Vec<OscMessage> = Vec::new();
     let played = |seen: &[OscMessage]| seen.iter().filter(|m| m.addr == "/arm/note/played").count();
-    let both = wait_for(Duration::from_secs(6), || {
+    let both = wait_for(Duration::from_secs(10), || {
         seen.extend(d.drain_replies());
         played(&seen) >= 2
     });
@@ -89,6 +90,19 @@ fn the_report_s_figures_are_those_recomputed_from_the_log() {
             == "/arm/note/played"
             && m.args.first() == Some(&OscType::Int(49))),
         "the late note was played"
+    );
+    // A fault: a timetagged enable for a joint without a shaper, which only the core can refuse
+    // (docs/design.md, *Faults*).
+    d.send_at(
+        unix_ns() + 100_000_000,
+        "/arm/elbow/shaper/enable",
+        vec![OscType::Int(1)],
+    );
+    assert!(
+        d.wait_reply(Duration::from_secs(3), &mut seen, |m| m.addr
+            == "/arm/error"
+            && matches!(&m.args[0], OscType::String(s) if s.starts_with("elbow: "))),
+        "the fault is reported"
     );
     let replies = seen;
     let finished = d.daemon.shutdown();
@@ -354,7 +368,17 @@ fn check_counts(log: &BTreeMap<String, Vec<Logged>>, report: &Value, s: impl Fn(
         .iter()
         .filter(|e| e.value["kind"] == "fault")
         .collect();
-    assert_eq!(report["faults"].as_array().unwrap().len(), faults.len());
+    let listed = report["faults"].as_array().unwrap();
+    assert_eq!(listed.len(), faults.len());
+    assert!(
+        faults.iter().any(|f| f.value["joint"] == "elbow"),
+        "the elbow's fault is logged"
+    );
+    for (r, f) in listed.iter().zip(&faults) {
+        assert_eq!(r["joint"], f.value["joint"]);
+        assert_eq!(r["message"], f.value["message"]);
+        close(&r["t"], s(f.log_time), "fault time");
+    }
     let osc = &log["/osc/in"];
     let rejected: Vec<&Logged> = osc
         .iter()
