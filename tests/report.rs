@@ -125,6 +125,19 @@ fn the_report_s_figures_are_those_recomputed_from_the_log() {
     );
     let report: Value = serde_json::from_str(&stdout).expect("one JSON object on stdout");
 
+    // The same report as tables: a line per move and per note.
+    let table = Command::new(env!("CARGO_BIN_EXE_thirdarm"))
+        .arg("report")
+        .arg(log_path)
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&table.stdout);
+    let n_moves = report["moves"].as_array().unwrap().len();
+    assert!(table.contains(&format!("moves: {n_moves}\n")), "{table}");
+    assert!(table.contains("notes: 3\n"), "{table}");
+    assert_eq!(table.matches("  note ").count(), 3, "{table}");
+    assert!(table.contains("/arm/bogus from 127.0.0.1:"), "{table}");
+
     let log = read_mcap(log_path);
     let t0 = log.values().flatten().map(|m| m.log_time).min().unwrap();
     assert_eq!(report["start_unix_ns"].as_u64(), Some(t0));
@@ -428,4 +441,21 @@ fn check_svgs(dir: &Path, moves: &Value) {
             );
         }
     }
+}
+
+#[test]
+fn a_file_that_is_not_a_log_is_invalid_input_and_a_missing_one_a_failure() {
+    let run = |file: &str| {
+        Command::new(env!("CARGO_BIN_EXE_thirdarm"))
+            .args(["report", file])
+            .output()
+            .unwrap()
+    };
+    let not_mcap = run(concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml"));
+    assert_eq!(not_mcap.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&not_mcap.stderr);
+    assert!(err.contains("Cargo.toml: not an MCAP file"), "{err}");
+    let missing = run("/nonexistent/run.mcap");
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("cannot read /nonexistent/run.mcap"));
 }
