@@ -1,9 +1,9 @@
 //! Pd vanilla plays `examples/pd/thirdarm.pd` against the daemon on the simulated arm, headless
 //! (`pd -nogui`, started by the patch's `loadbang`), as a musician would: the patch's drum
 //! pattern through the note map, a shaped move, shaping off, an unshaped move, shaping on, a
-//! shaped move. What is checked is what the log and Pd's own printout hold: every note played
+//! shaped move, one beyond the shoulder's limit. What is checked is what the log and Pd's own printout hold: every note played
 //! and reported with the lateness the log has, the unshaped move ringing, the shaped ones paying
-//! the shaper's duration and settling.
+//! the shaper's duration and settling, the refused move's reason on `/arm/error`.
 
 mod common;
 
@@ -152,5 +152,15 @@ fn pd_plays_the_example_patch() {
         settled.peak_pct < 5.0,
         "the shaped move settles: {settled:?}"
     );
-    assert!(report.rejections.is_empty(), "{:?}", report.rejections);
+    // Its last move, beyond the shoulder's limit, was refused, and Pd showed why.
+    assert_eq!(report.rejections.len(), 1, "{:?}", report.rejections);
+    let refused = &report.rejections[0];
+    assert_eq!(refused.address, "/arm/shoulder/angle");
+    assert!(refused.error.contains("outside its limits"), "{refused:?}");
+    assert!(
+        printed
+            .iter()
+            .any(|l| l.starts_with("error: ") && l.contains("outside its limits")),
+        "Pd printed the /arm/error: {printed:#?}"
+    );
 }
