@@ -88,7 +88,8 @@ fn pd_plays_the_example_patch() {
     let _ = child.wait();
     let finished = d.daemon.shutdown();
     let bytes = std::fs::read(&finished.logs[0]).unwrap();
-    let report = thirdarm_report::analyse(&thirdarm_report::read(&bytes).unwrap());
+    let run = thirdarm_report::read(&bytes).unwrap();
+    let report = thirdarm_report::analyse(&run);
 
     // Every note of the pattern was played, and Pd heard each one with the log's lateness.
     let heard: Vec<(i32, f64)> = printed
@@ -139,10 +140,19 @@ fn pd_plays_the_example_patch() {
     assert_eq!((shaped.from, shaped.to), (0.0, 1.0), "{shaped:?}");
     assert!(shaped.shaping.enabled);
     let penalty = shaped.penalty_s.expect("the shaped command settled");
-    assert!(
-        (0.655..0.706).contains(&penalty),
-        "ZVD's 0.656 s: {penalty}"
+    // ZVD's 0.656 s are 656 or 657 ticks; on a loaded machine the ticks an overrun skips add
+    // their time to the penalty, not ticks.
+    let (r, e) = (
+        shaped.reference_end_s.unwrap(),
+        shaped.shaped_end_s.unwrap(),
     );
+    let ticks = run.joints["shoulder"]
+        .command
+        .iter()
+        .filter(|c| c.0 >= r && c.0 < e)
+        .count();
+    assert!((655..=658).contains(&ticks), "ZVD's 0.656 s: {ticks} ticks");
+    assert!(penalty >= 0.655, "{penalty} s");
     let settled = shaped.residual.as_ref().unwrap();
     eprintln!(
         "from Pd: unshaped residual {:.2} % peak, shaped {:.2} % peak, penalty {penalty:.3} s",

@@ -269,12 +269,19 @@ fn check_moves(
         unshaped["residual"]["rms"]
     );
     // ZVD at 9.62 rad/s, zeta 0.1 lasts 0.656 s (docs/reference.md, *Shaped ramp and time
-    // penalty*). Its delays count ticks, so the ticks an overrun skips (a loaded machine) add
-    // their time to it.
-    assert!(
-        (0.655..0.656 + 0.05).contains(&penalty),
-        "shaped penalty {penalty}"
+    // penalty*): 656 or 657 ticks. Its delays count ticks, so the ticks an overrun skips (a
+    // loaded machine) add their time to the penalty, never ticks.
+    let times: Vec<f64> = log["/joint/shoulder/command"]
+        .iter()
+        .map(|c| s(c.log_time))
+        .collect();
+    let (r, e) = (
+        shaped["reference_end_s"].as_f64().unwrap(),
+        shaped["shaped_end_s"].as_f64().unwrap(),
     );
+    let ticks = times.iter().filter(|t| **t >= r && **t < e).count();
+    assert!((655..=658).contains(&ticks), "shaped penalty {ticks} ticks");
+    assert!(penalty >= 0.655, "shaped penalty {penalty} s");
     assert!(unshaped["penalty_s"].as_f64().unwrap().abs() < 0.0015);
     for f in ["peak", "rms"] {
         let (a, b) = (
