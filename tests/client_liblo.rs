@@ -104,14 +104,28 @@ fn the_oscsend_session_and_timetagged_bundles() {
         .collect();
     assert_eq!(played.len(), 8);
     let mut off = Vec::new();
+    let contacts = &log["/sim/contact"];
     for ((note, tag), p) in tags.iter().zip(&played) {
         assert_eq!(p.value["note"].as_i64(), Some(*note));
-        let landed = (p.log_time as i128 - *tag as i128) as f64 * 1e-9;
+        // Played when a reading showed the stick on the head, a state period or so after the
+        // contact it estimates; and the estimate agrees with the simulator's true contact.
         let lateness = p.value["lateness"].as_f64().unwrap();
+        let contact = *tag as f64 * 1e-9 + lateness;
+        let said = p.log_time as f64 * 1e-9 - contact;
         assert!(
-            (landed - lateness).abs() < 1e-6,
-            "note {note}: {landed} vs {lateness}"
+            (0.0..0.015).contains(&said),
+            "note {note}: said {said} s after its contact"
         );
+        let truth = contacts
+            .iter()
+            .map(|c| c.log_time as f64 * 1e-9)
+            .find(|&t| t > contact - 0.01)
+            .unwrap_or_else(|| panic!("note {note}: no contact on /sim/contact"));
+        assert!(
+            (truth - contact).abs() < 0.002,
+            "note {note}: the daemon's contact {contact} vs the simulator's {truth}"
+        );
+        let landed = truth - *tag as f64 * 1e-9;
         let heard = seen
             .iter()
             .filter(|m| m.addr == "/arm/note/played" && m.args[0] == OscType::Int(*note as i32))

@@ -18,7 +18,7 @@ use common::*;
 use thirdarm_daemon::config::Override;
 
 /// The patch's pattern, in the order it plays it.
-const PATTERN: [i32; 8] = [42, 38, 42, 38, 46, 38, 49, 51];
+const PATTERN: [i32; 8] = [42, 42, 42, 42, 38, 38, 51, 51];
 
 #[test]
 fn pd_plays_the_example_patch() {

@@ -5,7 +5,7 @@ each pose and strike early by its predicted duration, so that the strike lands a
 and answers /arm/note/played with the lateness (s).
 
     python3 beat.py                      # the daemon on this host, port 7400
-    python3 beat.py --port 7500 --bpm 100 --bars 2
+    python3 beat.py --port 7500 --bpm 100 --repeat 2
 
 The music software and the daemon must share a clock (the same machine, or NTP): timetags are
 absolute.
@@ -15,9 +15,13 @@ import argparse
 
 import liblo
 
-# One bar of eighth notes: closed hi-hat, snare, open hi-hat, crash, ride (the note map of the
-# built-in configuration; config/thirdarm.toml on the real arm).
-BAR = [42, 38, 42, 38, 46, 38, 49, 51]
+# Two bars of eighth notes (None = rest): the hi-hat, the snare, the ride (the note map of the
+# built-in configuration; config/thirdarm.toml on the real arm). The stick repeats on one drum
+# every eighth, but the shaped shoulder needs about a second to go from one drum to the next: a
+# pattern that changes drums faster is played late (and reported so), since the arm stays at a
+# drum until its strike is done.
+BARS = [42, 42, 42, 42, None, None, None, 38,
+        38, None, None, None, None, 51, 51, None]
 
 
 def main():
@@ -25,7 +29,7 @@ def main():
     p.add_argument("--host", default="localhost")
     p.add_argument("--port", type=int, default=7400)
     p.add_argument("--bpm", type=float, default=100.0, help="quarter notes per minute")
-    p.add_argument("--bars", type=int, default=1)
+    p.add_argument("--repeat", type=int, default=1, help="times to play the two bars")
     p.add_argument("--ahead", type=float, default=2.0,
                    help="how long before the first beat the bundles are sent (s); more than a "
                         "pose and strike take, less than the daemon's osc.max_ahead_s")
@@ -33,12 +37,16 @@ def main():
     target = liblo.Address(a.host, a.port)
     step = 60.0 / a.bpm / 2.0  # eighth notes
     first = liblo.time() + a.ahead
-    notes = BAR * a.bars
-    for i, note in enumerate(notes):
+    slots = BARS * a.repeat
+    sent = 0
+    for i, note in enumerate(slots):
+        if note is None:
+            continue
         beat = first + i * step
         liblo.send(target, liblo.Bundle(beat, liblo.Message("/arm/note", ("i", note), ("i", 100))))
-    print(f"sent {len(notes)} notes, the first at {first - liblo.time():.3f} s from now, "
-          f"every {step:.3f} s")
+        sent += 1
+    print(f"sent {sent} notes, the first at {first - liblo.time():.3f} s from now, "
+          f"on eighths of {step:.3f} s")
 
 
 if __name__ == "__main__":

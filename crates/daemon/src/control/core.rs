@@ -86,6 +86,9 @@ struct JointCore {
     schedule: Option<(ShaperSchedule, ActiveShaper)>,
     /// The schedule is in force (a live redesign suspends it until it is asked for again).
     following: bool,
+    /// The earliest this joint may start a strike (core ns): when its last scheduled strike is
+    /// back up.
+    strike_free_ns: u64,
     out: JointOutput,
 }
 
@@ -127,6 +130,11 @@ pub struct ControlCore {
     schedule: Schedule,
     /// The strikes on their way to the head, met from the state readings.
     contacts: Contacts,
+    /// The earliest a note's pose may move the arm (core ns): the last scheduled strike's
+    /// contact plus its hold, so that the arm stays at a drum until its stick has struck it. A
+    /// pattern faster than the arm moves between drums comes late (and says so) rather than
+    /// striking the air between them.
+    pose_free_ns: u64,
     clock: ClockOffset,
     /// Timetagged commands released so far (run when due, or dropped by a stop).
     released: u64,
@@ -179,6 +187,7 @@ impl ControlCore {
                 changing: false,
                 schedule: j.shaper.and_then(|s| s.schedule).map(|s| (s, design)),
                 following: true,
+                strike_free_ns: 0,
                 out: JointOutput {
                     reference: j.rest,
                     shaped: j.rest,
@@ -210,6 +219,7 @@ impl ControlCore {
             notes: cfg.notes.clone(),
             schedule: Schedule::new(),
             contacts: Contacts::new(cfg.joints.len()),
+            pose_free_ns: 0,
             clock,
             released: 0,
         })
@@ -284,6 +294,10 @@ impl ControlCore {
         }
         self.schedule.clear();
         self.contacts.clear();
+        self.pose_free_ns = 0;
+        for j in &mut self.joints {
+            j.strike_free_ns = 0;
+        }
     }
 
     /// A state reading of `joint` at core time `t_ns`: plays the note whose stick it shows on
@@ -340,6 +354,10 @@ impl ControlCore {
         }
         self.schedule.clear();
         self.contacts.clear();
+        self.pose_free_ns = 0;
+        for j in &mut self.joints {
+            j.strike_free_ns = 0;
+        }
         self.released += self.schedule.drop_held() as u64;
     }
 
@@ -347,6 +365,10 @@ impl ControlCore {
     pub fn home(&mut self, emit: &mut dyn FnMut(RtEvent)) {
         self.schedule.clear();
         self.contacts.clear();
+        self.pose_free_ns = 0;
+        for j in &mut self.joints {
+            j.strike_free_ns = 0;
+        }
         for i in 0..self.joints.len() {
             let rest = self.joints[i].rest;
             self.joints[i].planned = rest;
@@ -540,14 +562,32 @@ impl ControlCore {
             let shaping = self.shaping_for(s.joint.get(), &m.pose);
             jc.move_time(jc.planned, s.contact, jc.max_velocity, shaping)
         });
+        let moves_arm = m
+            .pose
+            .iter()
+            .any(|&(j, a)| self.joints[j.get()].planned != a);
         for &(j, a) in &m.pose {
             self.joints[j.get()].planned = a;
         }
-        // Start late by as much as the note cannot make it; the strike lands that much late.
-        let lead = s_to_ns(pose_lead.max(strike_lead)).saturating_sub(s_to_ns(self.dt));
-        let shift = (now_ns + lead).saturating_sub(due);
-        // A ramp of n ticks started at tick k arrives at tick k + n - 1: start one tick later.
+        // Start late by as much as the note cannot make it, from now or, when it moves the arm,
+        // from the last strike's end; the strike lands that much late.
         let tick_ns = s_to_ns(self.dt);
+        let lead = s_to_ns(pose_lead.max(strike_lead)).saturating_sub(tick_ns);
+        let pose_earliest = if moves_arm {
+            (self.pose_free_ns + s_to_ns(pose_lead)).saturating_sub(tick_ns)
+        } else {
+            0
+        };
+        // Nor does a stick strike again before its last strike is back up.
+        let strike_earliest = m.strike.map_or(0, |s| {
+            let jc = &self.joints[s.joint.get()];
+            (jc.strike_free_ns + s_to_ns(strike_lead)).saturating_sub(tick_ns)
+        });
+        let shift = (now_ns + lead)
+            .max(pose_earliest)
+            .max(strike_earliest)
+            .saturating_sub(due);
+        // A ramp of n ticks started at tick k arrives at tick k + n - 1: start one tick later.
         let at = |lead_s: f64| (due + shift + tick_ns).saturating_sub(s_to_ns(lead_s));
         let mut ok = self.schedule.push(Action::Pose {
             at_ns: at(pose_lead),
@@ -560,6 +600,13 @@ impl ControlCore {
                 due_ns: due_ns.unwrap_or(now_ns),
                 joint: s.joint.get() as u8,
             });
+            let contact = due + shift;
+            let hold = u64::from(s.hold_ms) * 1_000_000;
+            self.pose_free_ns = contact + hold + tick_ns;
+            let jc = &mut self.joints[s.joint.get()];
+            // The command may go down again once it is back up (the servo follows it).
+            let back = Ramp::duration(s.down, jc.planned, jc.max_velocity);
+            jc.strike_free_ns = contact + hold + s_to_ns(back) + tick_ns;
         }
         let note = m.note;
         if ok {
@@ -716,7 +763,9 @@ impl ControlCore {
                 let Some(strike) = self.notes[note as usize].strike else {
                     return;
                 };
-                let up = self.joints[usize::from(joint)].ramp.target();
+                // Back to where the stick is kept between strikes, not to where the last strike
+                // may still hold it down.
+                let up = self.joints[usize::from(joint)].planned;
                 self.move_to(usize::from(joint), strike.down, None, emit);
                 let landing = Landing {
                     hold_ns: u64::from(strike.hold_ms) * 1_000_000,
@@ -950,6 +999,7 @@ mod tests {
     struct StickServo {
         history: std::collections::VecDeque<f64>,
         delay: usize,
+        /// Where the head stops the stick (rad).
         head: f64,
         last: Option<(u64, f64)>,
     }
@@ -1102,6 +1152,67 @@ mod tests {
             first.abs_diff(arrive) <= 1,
             "arrived at {first} ms, due by {arrive}"
         );
+    }
+
+    /// A closed hi-hat then a snare 0.3 s later: the arm cannot get from one drum to the other
+    /// in that time, so it stays at the hi-hat until its strike is done, and the snare comes
+    /// late, by what the move takes, instead of striking the air on the way.
+    #[test]
+    fn the_arm_stays_at_a_drum_until_its_strike_is_done() {
+        let (mut c, cfg) = core();
+        let mut ev = Vec::new();
+        c.note(note(&cfg, 42), Some(1500 * MS), 0, &mut |e| ev.push(e));
+        c.note(note(&cfg, 38), Some(1800 * MS), 0, &mut |e| ev.push(e));
+        let stick = cfg.joint_index("stick").unwrap().get();
+        let mut servo = StickServo::new(0, 0.42);
+        let mut left = None;
+        for k in 0..4000u64 {
+            c.tick(k * MS, &mut |e| ev.push(e));
+            if k > 1000 && left.is_none() && c.output(0).reference > -0.3 {
+                left = Some(k);
+            }
+            servo.head = if k < 1600 { 0.42 } else { 0.5 };
+            servo.tick(&mut c, stick, k, &mut ev);
+        }
+        // The hi-hat's contact at 1.5 s (this servo follows at once: the stick's lag early),
+        // held 30 ms: the snare's pose starts then.
+        let lag = cfg.joint(JointIndex::new(stick)).lag_s();
+        let left = left.unwrap() as f64 * 1e-3;
+        let free = 1.5 + 0.030;
+        assert!((left - free).abs() <= 0.002, "left the hi-hat at {left} s");
+        let played = played(&ev);
+        assert_eq!(played.iter().map(|p| p.0).collect::<Vec<_>>(), vec![42, 38]);
+        assert!((played[0].1 + lag).abs() < 1e-3, "{played:?}");
+        // The snare: its pose's lead after the hi-hat's strike, instead of 0.3 s.
+        let sh = cfg.joint(JointIndex::new(0));
+        let s = sh.shaper.unwrap();
+        let (wn, zeta) = s.schedule.unwrap().mode_at(s.wn, s.zeta, 0.2);
+        let zvd = ShaperType::Zvd.design(wn, zeta).unwrap().duration();
+        let late = free + 0.65 / 3.45 + zvd + sh.lag_s() - 1.8 - lag;
+        assert!((played[1].1 - late).abs() < 0.003, "{played:?} vs {late}");
+    }
+
+    /// Two snares 50 ms apart: the stick strikes the second time only once it is back up from
+    /// the first (down, held 40 ms, up), and the second note says how late that is.
+    #[test]
+    fn a_stick_strikes_again_only_once_it_is_back_up() {
+        let (mut c, cfg) = core();
+        let mut ev = Vec::new();
+        c.note(note(&cfg, 38), Some(1000 * MS), 0, &mut |e| ev.push(e));
+        c.note(note(&cfg, 38), Some(1050 * MS), 0, &mut |e| ev.push(e));
+        let stick = cfg.joint_index("stick").unwrap().get();
+        let mut servo = StickServo::new(0, 0.5);
+        for k in 0..3000u64 {
+            c.tick(k * MS, &mut |e| ev.push(e));
+            servo.tick(&mut c, stick, k, &mut ev);
+        }
+        let played = played(&ev);
+        assert_eq!(played.len(), 2, "{played:?}");
+        let (first, second) = (1.0 + played[0].1, 1.05 + played[1].1);
+        // Held 40 ms, 0.6 rad back up at 6 rad/s, then 0.5 rad down again to the head.
+        let cycle = 0.040 + 0.6 / 6.0 + 0.5 / 6.0;
+        assert!(second - first >= cycle - 0.002, "{first} then {second}");
+        assert!(second - first <= cycle + 0.040, "{first} then {second}");
     }
 
     /// A head higher than the config says (the stick stops at 0.43 rad, short of the contact
