@@ -618,3 +618,48 @@ fn the_example_config_is_valid() {
     assert!(matches!(cfg.bus.port, BusPort::Device(_)));
     assert_eq!(cfg.joints.len(), 4);
 }
+
+/// A shaper schedule names the joint it follows, keeps the inertia positive, and designs at every
+/// angle of that joint a shaper the loop can run: refused otherwise at the schedule.
+#[test]
+fn shaper_schedules_are_checked_over_the_followed_joints_limits() {
+    let scheduled = |schedule: &str| {
+        edit(
+            "shaper = { type = \"zvd\", wn = 9.62, zeta = 0.1 }",
+            &format!("shaper = {{ type = \"zvd\", wn = 9.62, zeta = 0.1, schedule = {schedule} }}"),
+        )
+    };
+    let cfg = Config::parse(&scheduled("{ joint = \"stick\", coupling = 0.6 }"), "arm.toml").unwrap();
+    let s = cfg.joints[0].shaper.unwrap().schedule.unwrap();
+    assert_eq!((s.joint.get(), s.coupling, s.zeta_slope), (1, 0.6, 0.0));
+    // wn at the stick's limit 0.8 rad: 9.62 sqrt(1.6 / (1 + 0.6 cos 0.8)).
+    let (wn, _) = s.mode_at(9.62, 0.1, 0.8);
+    assert!((wn - 9.62 * (1.6f64 / (1.0 + 0.6 * 0.8f64.cos())).sqrt()).abs() < 1e-12);
+    refused(
+        &scheduled("{ joint = \"shoulder\", coupling = 0.6 }"),
+        14,
+        70,
+        &["cannot follow its own angle"],
+    );
+    refused(
+        &scheduled("{ joint = \"stick\", coupling = 1.0 }"),
+        14,
+        90,
+        &["shaper.schedule.coupling = 1 is out of range: allowed (-1, 1)"],
+    );
+    // A damping slope that takes zeta below 0 at the stick's limit: no ZVD can be designed.
+    refused(
+        &scheduled("{ joint = \"stick\", coupling = 0.6, zeta_slope = 0.5 }"),
+        14,
+        60,
+        &["shaper.schedule at stick = -0.8 rad asks for wn", "zeta = -0.3000"],
+    );
+    // Past the loop's Nyquist frequency at the bent end (a 250 Hz loop: 785 rad/s), though the
+    // design at angle 0 is below it.
+    let slow = scheduled("{ joint = \"stick\", coupling = 0.99 }")
+        .replace("rate_hz = 1000", "rate_hz = 250")
+        .replace("state_hz = 200", "state_hz = 50")
+        .replace("wn = 9.62", "wn = 750");
+    let e = Config::parse(&slow, "arm.toml").unwrap_err().to_string();
+    assert!(e.contains("Nyquist"), "{e}");
+}

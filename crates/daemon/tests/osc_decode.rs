@@ -135,6 +135,11 @@ fn every_address_decodes_into_its_command() {
             Command::shaper_type(joint, ShaperType::Ei)
         );
     }
+    // Back to the configured schedule (the built-in shoulder's follows the elbow).
+    assert_eq!(
+        now(msg("/arm/shoulder/shaper", vec![S("schedule".into())])),
+        Command::FollowSchedule(sh)
+    );
     assert_eq!(now(msg("/arm/torque", vec![I(1)])), Command::Torque(true));
     assert_eq!(now(msg("/arm/stop", vec![])), Command::Stop);
     assert_eq!(now(msg("/arm/home", vec![])), Command::Home);
@@ -154,6 +159,10 @@ fn every_address_decodes_into_its_command() {
 #[test]
 fn bad_messages_are_refused_with_reasons() {
     use OscType::{Float as F, Int as I, String as S};
+    refused(
+        msg("/arm/elbow/shaper", vec![S("schedule".into())]),
+        "joint elbow has no shaper.schedule in the config to follow",
+    );
     refused(
         msg("/arm/shoulder/angle", vec![F(1.7)]),
         "outside its limits [-1.2, 1.6] rad",
