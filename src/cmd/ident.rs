@@ -11,6 +11,8 @@ use ident::read::{read_log, JointFilter, Recording};
 use ident::{identify, IdentError, Identification};
 
 use crate::cli::{CmdError, CmdResult};
+
+mod calibrate;
 use crate::plot::LineChart;
 
 /// Arguments of `thirdarm ident`.
@@ -29,6 +31,29 @@ enum Command {
     /// passes an angle) from a log of moves or notes, for each `[[joint]]`'s `lag_ms`: the daemon
     /// starts notes that much earlier so that the stick meets the drum on time.
     Lag(LagArgs),
+    /// Fit how the mount's mode follows another joint's angle (the elbow's) from a log of
+    /// identification moves at several poses, and print the scheduled shaper for the config with
+    /// a comparison of scheduled and robust designs.
+    Schedule(ScheduleArgs),
+    /// Drive a running daemon (or, with --sim, one on the simulated arm) through identification
+    /// moves at a set of elbow poses, then fit the schedule from its log as `schedule` does.
+    Calibrate(calibrate::CalibrateArgs),
+}
+
+/// Arguments of `thirdarm ident schedule`.
+#[derive(Debug, clap::Args)]
+struct ScheduleArgs {
+    /// The MCAP log (finished, or cut short by a crash).
+    log: PathBuf,
+    /// The joint on the mount.
+    #[arg(long, value_name = "NAME", default_value = "shoulder")]
+    joint: String,
+    /// The joint whose angle changes the mount's mode.
+    #[arg(long, value_name = "NAME", default_value = "elbow")]
+    follows: String,
+    /// Print one JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `thirdarm ident lag`.
@@ -76,7 +101,146 @@ pub fn run(args: Args) -> CmdResult {
     match args.command {
         Command::Fit(a) => fit(a),
         Command::Lag(a) => lag(a),
+        Command::Schedule(a) => schedule(&a.log, &a.joint, &a.follows, a.json),
+        Command::Calibrate(a) => {
+            let log = calibrate::run(&a)?;
+            eprintln!("fitting {}", log.display());
+            let (joint, follows) = a.joints();
+            schedule(&log, joint, follows, a.json())
+        }
     }
+}
+
+/// Fit and print the schedule of `joint` on `follows` from `log`.
+fn schedule(log: &Path, joint: &str, follows: &str, json: bool) -> CmdResult {
+    let rec = read(log, None)?;
+    let id = identify(&rec, Some(joint), Method::Nls).map_err(invalid)?;
+    let fit = ident::schedule::fit(&rec, &id, follows).map_err(invalid)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&fit).map_err(|e| CmdError::Failed(e.into()))?
+        );
+    } else {
+        print!("{}", schedule_table(&fit));
+    }
+    Ok(())
+}
+
+/// The schedule fit for people: the mode per pose, the model, the config line, the designs.
+fn schedule_table(f: &ident::schedule::ScheduleFit) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "joint {} following {}: {} pose(s)",
+        f.joint,
+        f.follows,
+        f.poses.len()
+    );
+    let _ = writeln!(
+        s,
+        "  {:>10} {:>8} {:>9} {:<22} {:>7} {:<18}",
+        format!("{} rad", f.follows),
+        "segments",
+        "wn rad/s",
+        "95 %",
+        "zeta",
+        "95 %"
+    );
+    for p in &f.poses {
+        let _ = writeln!(
+            s,
+            "  {:>10.3} {:>8} {:>9.4} {:<22} {:>7.4} {:<18}",
+            p.angle,
+            p.segments,
+            p.wn.value,
+            ci(p.wn.ci95, 4),
+            p.zeta.value,
+            ci(p.zeta.ci95, 4)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "
+{}",
+        f.verdict
+    );
+    let Some(m) = &f.model else {
+        return s;
+    };
+    let _ = writeln!(
+        s,
+        "  wn(q) = {:.4} sqrt({:.4} / (1 + {:.4} cos q)), zeta(q) = {:.4}{}; the model is within {:.2} % of every pose",
+        m.wn0,
+        1.0 + m.coupling,
+        m.coupling,
+        m.zeta0,
+        if m.zeta_slope == 0.0 {
+            String::new()
+        } else {
+            format!(" + {:.5} q", m.zeta_slope)
+        },
+        100.0 * f.worst_fit.unwrap_or(f64::NAN)
+    );
+    let _ = writeln!(
+        s,
+        "
+designs, worst residual over the poses (1 % asked) and time penalty:"
+    );
+    for c in &f.candidates {
+        let _ = writeln!(
+            s,
+            "  {:<9} {:<10} {:>6.3} s {:>8.3} %{}",
+            c.shaper,
+            if c.scheduled {
+                "scheduled"
+            } else {
+                "one design"
+            },
+            c.penalty,
+            100.0 * c.worst_residual,
+            if c.worst_residual <= ident::schedule::TOLERANCE {
+                ""
+            } else {
+                "  (over 1 %)"
+            }
+        );
+    }
+    match f.best() {
+        Some(b) => {
+            let kind: shaper::ShaperType = b.shaper.parse().unwrap_or(shaper::ShaperType::Zvd);
+            let _ = writeln!(
+                s,
+                "
+recommended: {} {} ({:.3} s per move; the seed paper's ZVD takes 0.656 s)",
+                b.shaper,
+                if b.scheduled {
+                    "scheduled"
+                } else {
+                    "for every pose"
+                },
+                b.penalty
+            );
+            let line = if b.scheduled {
+                m.toml_line(kind, &f.follows)
+            } else {
+                format!(
+                    "shaper = {{ type = \"{}\", ... }} (one design: see ident fit)",
+                    b.shaper
+                )
+            };
+            let _ = writeln!(s, "  [[joint]] {}: {line}", f.joint);
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "
+no design stays within 1 % at every pose"
+            );
+        }
+    }
+    s
 }
 
 /// Read the log at `path` (with progress on a terminal), only `joint`'s series when given.

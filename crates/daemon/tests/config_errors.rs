@@ -629,7 +629,11 @@ fn shaper_schedules_are_checked_over_the_followed_joints_limits() {
             &format!("shaper = {{ type = \"zvd\", wn = 9.62, zeta = 0.1, schedule = {schedule} }}"),
         )
     };
-    let cfg = Config::parse(&scheduled("{ joint = \"stick\", coupling = 0.6 }"), "arm.toml").unwrap();
+    let cfg = Config::parse(
+        &scheduled("{ joint = \"stick\", coupling = 0.6 }"),
+        "arm.toml",
+    )
+    .unwrap();
     let s = cfg.joints[0].shaper.unwrap().schedule.unwrap();
     assert_eq!((s.joint.get(), s.coupling, s.zeta_slope), (1, 0.6, 0.0));
     // wn at the stick's limit 0.8 rad: 9.62 sqrt(1.6 / (1 + 0.6 cos 0.8)).
@@ -652,7 +656,10 @@ fn shaper_schedules_are_checked_over_the_followed_joints_limits() {
         &scheduled("{ joint = \"stick\", coupling = 0.6, zeta_slope = 0.5 }"),
         14,
         60,
-        &["shaper.schedule at stick = -0.8 rad asks for wn", "zeta = -0.3000"],
+        &[
+            "shaper.schedule at stick = -0.8 rad asks for wn",
+            "zeta = -0.3000",
+        ],
     );
     // Past the loop's Nyquist frequency at the bent end (a 250 Hz loop: 785 rad/s), though the
     // design at angle 0 is below it.

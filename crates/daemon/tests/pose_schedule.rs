@@ -131,9 +131,26 @@ fn at_pose(arm: &mut Arm, elbow: f64, to: f64) -> [f64; 3] {
     let shoulder = arm.joint("shoulder");
     arm.move_to("elbow", elbow);
     arm.run(1500);
-    // Scheduled (the configuration's).
+    // Scheduled (the configuration's): designed for this pose before the move started, and the
+    // move's time penalty is that design's duration, to the tick.
+    let from_event = arm.events.len();
     arm.move_to("shoulder", to);
-    let scheduled = residual(&arm.run(4000), to);
+    let samples = arm.run(4000);
+    let design = arm.events[from_event..].iter().find_map(|e| match *e {
+        RtEvent::ShaperChange {
+            joint: 0, wn, zeta, ..
+        } => Some((wn, zeta)),
+        _ => None,
+    });
+    let (wn, zeta) = design.unwrap_or((arm.cfg.sim.mount_wn, 0.1));
+    let duration = ShaperType::Zvd.design(wn, zeta).unwrap().duration();
+    let arrive = |f: fn(&Sample) -> f64| samples.iter().position(|s| f(s) == to).unwrap();
+    let penalty = (arrive(|s| s.shaped) - arrive(|s| s.reference)) as f64 * 1e-3;
+    assert!(
+        (penalty - duration).abs() <= 1e-3,
+        "elbow {elbow}: penalty {penalty} s, design {duration} s"
+    );
+    let scheduled = residual(&samples, to);
     arm.move_to("shoulder", 0.0);
     arm.run(3500);
     // One fixed design, as without a schedule.

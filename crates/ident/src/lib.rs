@@ -17,6 +17,7 @@ pub mod nls;
 pub mod read;
 pub mod recommend;
 pub mod response;
+pub mod schedule;
 pub mod segment;
 pub mod spectrum;
 pub mod synth;
