@@ -239,12 +239,15 @@ fn check_moves(
                 let t = s(l.log_time);
                 shaped_end.is_some_and(|e| t >= e && t < until.min(e + WINDOW_S))
             })
-            .map(|l| l.value["angle"].as_f64().unwrap() - to)
+            .map(|l| l.value["angle"].as_f64().unwrap())
             .collect();
         if link.is_empty() {
             assert!(m["residual"].is_null(), "{what}: {m}");
             continue;
         }
+        // About the link's level over the window (the simulated IMU has an offset).
+        let level = link.iter().sum::<f64>() / link.len() as f64;
+        let link: Vec<f64> = link.iter().map(|y| y - level).collect();
         let peak = link.iter().map(|d| d.abs()).fold(0.0, f64::max);
         let rms = (link.iter().map(|d| d * d).sum::<f64>() / link.len() as f64).sqrt();
         let r = &m["residual"];
@@ -304,7 +307,7 @@ fn check_notes(
     let config = &log["/config"][0].value;
     let notes = notes.as_array().unwrap();
     assert_eq!(notes.len(), 3, "{notes:?}");
-    let stick = &log["/joint/stick/command"];
+    let contacts = &log["/sim/contact"];
     // (note, timetag, when it was sent), each Unix ns.
     let sent: Vec<(i32, u64, u64)> = on_time
         .iter()
@@ -313,25 +316,22 @@ fn check_notes(
         .collect();
     for (n, (note, tag, sent_at)) in notes.iter().zip(sent) {
         assert_eq!(n["note"].as_i64(), Some(note as i64));
-        let entry = config["notes"]
-            .as_array()
-            .unwrap()
+        // The note's drum: the first note of the map with its pose.
+        let map = config["notes"].as_array().unwrap();
+        let pose = &map.iter().find(|e| e["note"] == note).unwrap()["pose"];
+        let drum = map.iter().find(|e| &e["pose"] == pose).unwrap()["note"].clone();
+        // A note is played when its stick meets the drum: the simulator's true contact.
+        let landed = contacts
             .iter()
-            .find(|e| e["note"] == note)
-            .unwrap();
-        let down = entry["strike"]["down"].as_f64().unwrap();
-        let landed = stick
-            .iter()
-            .find(|c| {
-                c.log_time > sent_at && (c.value["shaped"].as_f64().unwrap() - down).abs() < 1e-9
-            })
-            .expect("the stick went down")
+            .find(|c| c.log_time > sent_at && c.value["note"] == drum)
+            .expect("the stick met the drum")
             .log_time;
         let lateness = (landed as i128 - tag as i128) as f64 * 1e-9;
         let reported = n["lateness_s"].as_f64().unwrap();
+        // The daemon estimates the contact from the measured positions (docs: Time bases).
         assert!(
-            (reported - lateness).abs() < 1e-6,
-            "note {note}: report {reported}, recomputed {lateness}"
+            (reported - lateness).abs() < 0.002,
+            "note {note}: report {reported}, the simulator's contact {lateness}"
         );
         let heard = replies
             .iter()

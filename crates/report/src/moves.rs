@@ -9,9 +9,11 @@
 //! - the **time penalty** is the shaped command's end minus the reference's: the time the
 //!   shaper adds (its duration for a shaped move, 0 unshaped; docs/reference.md, *Shaped ramp
 //!   and time penalty*);
-//! - the **residual vibration** is the link angle's (`/joint/{name}/link`) deviation from the
-//!   target, from the shaped command's end over at most [`RESIDUAL_WINDOW_S`] (or until the
-//!   move ends): its peak and RMS, also as a percentage of the move's distance.
+//! - the **residual vibration** is the link angle's (`/joint/{name}/link`) deviation from its
+//!   level, the mean over the window, from the shaped command's end over at most
+//!   [`RESIDUAL_WINDOW_S`] (or until the move ends): its peak and RMS, also as a percentage of the
+//!   move's distance. About the level, not the target: an IMU's constant offset (and a servo
+//!   resting a tick off) is no vibration.
 //!
 //! The shaping condition of a move is the joint's shaper as the configuration set it, changed
 //! by every `shaper_change` event of the joint logged up to the move, and the label of the last
@@ -149,7 +151,7 @@ pub fn moves(run: &Run) -> Vec<Move> {
             let penalty_s = reference_end_s.zip(shaped_end_s).map(|(r, s)| s - r);
             let residual = shaped_end_s.and_then(|from_s| {
                 let until = end_s.min(from_s + RESIDUAL_WINDOW_S);
-                residual(&trace.link, from_s, until, to, (to - from).abs())
+                residual(&trace.link, from_s, until, (to - from).abs())
             });
             Move {
                 joint: joint.to_string(),
@@ -170,22 +172,18 @@ pub fn moves(run: &Run) -> Vec<Move> {
         .collect()
 }
 
-/// The deviation of `link` from `target` over `[from_s, until_s)`.
-fn residual(
-    link: &[(f64, f64)],
-    from_s: f64,
-    until_s: f64,
-    target: f64,
-    distance: f64,
-) -> Option<Residual> {
-    let dev: Vec<f64> = link
+/// The deviation of `link` from its mean over `[from_s, until_s)`.
+fn residual(link: &[(f64, f64)], from_s: f64, until_s: f64, distance: f64) -> Option<Residual> {
+    let window: Vec<f64> = link
         .iter()
         .filter(|l| l.0 >= from_s && l.0 < until_s)
-        .map(|l| l.1 - target)
+        .map(|l| l.1)
         .collect();
-    if dev.is_empty() {
+    if window.is_empty() {
         return None;
     }
+    let level = window.iter().sum::<f64>() / window.len() as f64;
+    let dev: Vec<f64> = window.iter().map(|y| y - level).collect();
     let peak = dev.iter().fold(0.0, |m: f64, d| m.max(d.abs()));
     let rms = (dev.iter().map(|d| d * d).sum::<f64>() / dev.len() as f64).sqrt();
     Some(Residual {
