@@ -374,6 +374,35 @@ fn bus_watchdog_stops_the_servo() {
     assert_eq!(write(&mut b, 1, &mx64::GOAL_POSITION, 4000), None);
 }
 
+/// A stall of the simulator's own thread, with the host's packets waiting in the pty meanwhile:
+/// caught up with `advance_through_stall`, the watchdog does not trip (the packets would have
+/// arrived on time at a real servo); a servo that got no packet before it still stops.
+#[test]
+fn a_stall_of_the_simulator_does_not_trip_the_bus_watchdog() {
+    let mut b = bus(&[1, 2]);
+    for id in [1, 2] {
+        write(&mut b, id, &mx64::TORQUE_ENABLE, 1);
+        write(&mut b, id, &mx64::BUS_WATCHDOG, 5); // 100 ms
+    }
+    b.advance(Duration::from_millis(5));
+    // Servo 1 was just written to (as the host does every tick); servo 2 not for 5 ms.
+    send(&mut b, Instruction::Ping, 1);
+    b.advance_through_stall(Duration::from_millis(300));
+    assert_eq!(
+        read(&mut b, 1, &mx64::BUS_WATCHDOG),
+        5,
+        "caught up, not tripped"
+    );
+    assert_eq!(
+        read(&mut b, 2, &mx64::BUS_WATCHDOG),
+        255,
+        "a silent host still trips it"
+    );
+    // An ordinary advance of the same length does trip it.
+    b.advance(Duration::from_millis(300));
+    assert_eq!(read(&mut b, 1, &mx64::BUS_WATCHDOG), 255);
+}
+
 #[test]
 fn bus_time_is_accounted_from_the_baud_rate() {
     let mut b = bus(&[1]);

@@ -257,6 +257,18 @@ impl SimBus {
         }
     }
 
+    /// Advance the servos through a stall of the simulator's own thread, `dt` long: the host's
+    /// packets that waited meanwhile have just been received, so each servo that got one counts
+    /// them as having arrived all along, and its Bus Watchdog does not trip on the simulator's
+    /// lateness (a real servo, which does not stall, would have seen them on time).
+    pub fn advance_through_stall(&mut self, dt: Duration) {
+        self.now += dt;
+        for s in &mut self.servos {
+            let fed = s.just_fed();
+            s.advance_fed(dt, fed);
+        }
+    }
+
     /// The in-memory link for one exchange: send `request` bytes, get every reply byte back,
     /// with the virtual clock advanced by the bus time (request and replies on the wire, return
     /// delays).

@@ -225,6 +225,9 @@ fn serve(
     // Whether this thread stalled since the last host byte: the gap the servos would have seen
     // is then not the gap measured, so it does not drop a partly received packet.
     let mut stalled = false;
+    // Whether the bytes last received had waited through such a stall: the servos then catch up
+    // as if they had arrived on time.
+    let mut caught_up = false;
     let mut buf = [0u8; 512];
     let mut replies = Vec::new();
     stalls.expect_by(last_advance + WORK_BUDGET);
@@ -284,6 +287,7 @@ fn serve(
                             b.receive(&buf[..n], &mut replies);
                         }
                         last_byte = arrived;
+                        caught_up = stalled;
                         stalled = false;
                         for r in &replies {
                             nap(arrived + r.delay, &mut stalled);
@@ -305,7 +309,14 @@ fn serve(
         }
         // Then the servos catch up with the wall clock.
         let now = Instant::now();
-        lock(bus).advance(now - last_advance);
+        {
+            let mut b = lock(bus);
+            if std::mem::take(&mut caught_up) {
+                b.advance_through_stall(now - last_advance);
+            } else {
+                b.advance(now - last_advance);
+            }
+        }
         last_advance = now;
     }
 }

@@ -421,12 +421,27 @@ impl SimServo {
 
     /// Advance simulated time.
     pub fn advance(&mut self, dt: Duration) {
+        self.advance_fed(dt, false);
+    }
+
+    /// Advance simulated time; with `fed`, as if the host's packets kept arriving all along (the
+    /// Bus Watchdog sees no gap): how a simulator catches up after a stall of its own thread,
+    /// through which the host wrote on time but its packets waited in the pty.
+    pub fn advance_fed(&mut self, dt: Duration, fed: bool) {
         self.pending += dt;
         while self.pending >= Duration::from_millis(1) {
             self.pending -= Duration::from_millis(1);
             self.now += Duration::from_millis(1);
+            if fed {
+                self.last_packet = self.now;
+            }
             self.control_period();
         }
+    }
+
+    /// Whether a packet reached this servo within the last control period.
+    pub(super) fn just_fed(&self) -> bool {
+        self.now - self.last_packet <= Duration::from_millis(1)
     }
 
     /// One 1 ms control period: watchdog, profile, position loop, physics, registers.
