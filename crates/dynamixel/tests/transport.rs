@@ -422,9 +422,10 @@ fn a_stall_of_the_simulators_thread_is_measured_and_seen_by_the_host() {
     });
     assert!(ping.is_ok(), "{ping:?}");
     // The serving thread counts the stall when it runs again, which may be just after the bus
-    // is released: wait for it, boundedly.
+    // is released: wait for it, boundedly (on a loaded machine a shorter stall of its own may
+    // be counted first).
     let counted_by = Instant::now() + Duration::from_secs(1);
-    while stalls.stalls() == before && Instant::now() < counted_by {
+    while stalls.longest() < Duration::from_millis(15) && Instant::now() < counted_by {
         std::thread::sleep(Duration::from_millis(1));
     }
     assert!(stalls.stalls() > before, "the stall was counted");
