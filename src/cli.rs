@@ -32,6 +32,8 @@ enum Command {
     Ident(cmd::ident::Args),
     /// Log files: recover a crashed run's log into a complete MCAP file.
     Log(cmd::log::Args),
+    /// The user study: run a subject's session of a protocol; summarise the ratings.
+    Study(cmd::study::Args),
 }
 
 /// How a subcommand failed, which decides the exit code.
@@ -72,6 +74,7 @@ pub fn main() -> ExitCode {
         Command::Shaper(a) => cmd::shaper::run(a),
         Command::Ident(a) => cmd::ident::run(a),
         Command::Log(a) => cmd::log::run(a),
+        Command::Study(a) => cmd::study::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

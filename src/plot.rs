@@ -1,4 +1,5 @@
-//! Small SVG line charts for the CLI's reports (`shaper sensitivity`, `shaper simulate`, `ident fit`).
+//! Small SVG line charts for the CLI's reports (`shaper sensitivity`, `shaper simulate`, `ident fit`),
+//! and bar charts with intervals (`study summary`).
 //!
 //! Every plot the tools write has the same parts: a title, labelled axes with units, a few named
 //! series with a legend, sometimes a shaded vertical band (a tolerance band, a fitted interval) and a
@@ -161,12 +162,7 @@ impl LineChart {
 
     /// Render and write the chart as an SVG file at `path`.
     pub fn write_svg(&self, path: impl AsRef<Path>) -> Result<(), PlotError> {
-        let svg = self.to_svg_string()?;
-        let path = path.as_ref();
-        std::fs::write(path, svg).map_err(|source| PlotError::Io {
-            path: path.display().to_string(),
-            source,
-        })
+        write_file(path.as_ref(), &self.to_svg_string()?)
     }
 
     /// Render the chart to an SVG document in memory.
@@ -316,6 +312,156 @@ impl LineChart {
     }
 }
 
+/// Write a rendered chart to its file.
+fn write_file(path: &Path, svg: &str) -> Result<(), PlotError> {
+    std::fs::write(path, svg).map_err(|source| PlotError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// One bar of a [`BarChart`]: a named value with an interval.
+#[derive(Debug, Clone)]
+struct Bar {
+    name: String,
+    value: f64,
+    lo: f64,
+    hi: f64,
+}
+
+/// A bar chart of named values with their intervals (error bars), such as the seed paper's
+/// comfort per condition; build it with the chained methods, then [`BarChart::write_svg`] or
+/// [`BarChart::to_svg_string`]. The y axis starts at 0 unless a value or interval lies below.
+#[derive(Debug, Clone)]
+pub struct BarChart {
+    title: String,
+    y_label: String,
+    bars: Vec<Bar>,
+    y_range: Option<Range<f64>>,
+}
+
+impl BarChart {
+    /// A chart with a title and a y label (with its unit).
+    pub fn new(title: impl Into<String>, y_label: impl Into<String>) -> Self {
+        BarChart {
+            title: title.into(),
+            y_label: y_label.into(),
+            bars: Vec::new(),
+            y_range: None,
+        }
+    }
+
+    /// Add a bar `value` named `name`, with its interval `lo..hi` (NaN ends: no error bar).
+    pub fn bar(mut self, name: impl Into<String>, value: f64, lo: f64, hi: f64) -> Self {
+        self.bars.push(Bar {
+            name: name.into(),
+            value,
+            lo,
+            hi,
+        });
+        self
+    }
+
+    /// Fix the y axis to `range` (e.g. 0..1 for shares).
+    pub fn y_range(mut self, range: Range<f64>) -> Self {
+        self.y_range = Some(range);
+        self
+    }
+
+    /// Render and write the chart as an SVG file at `path`.
+    pub fn write_svg(&self, path: impl AsRef<Path>) -> Result<(), PlotError> {
+        write_file(path.as_ref(), &self.to_svg_string()?)
+    }
+
+    /// Render the chart to an SVG document in memory.
+    pub fn to_svg_string(&self) -> Result<String, PlotError> {
+        if self.bars.is_empty() {
+            return Err(PlotError::Empty(self.title.clone()));
+        }
+        if let Some(b) = self.bars.iter().find(|b| !b.value.is_finite()) {
+            return Err(PlotError::NonFinite {
+                chart: self.title.clone(),
+                what: format!("bar `{}` ({})", b.name, b.value),
+            });
+        }
+        let y = self.y_range.clone().unwrap_or_else(|| {
+            let ys = self
+                .bars
+                .iter()
+                .flat_map(|b| [b.value, b.lo, b.hi])
+                .filter(|v| v.is_finite())
+                .chain([0.0]);
+            non_empty(extent(ys), 0.05)
+        });
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+            self.draw(&root, y).map_err(|message| PlotError::Draw {
+                chart: self.title.clone(),
+                message,
+            })?;
+        }
+        Ok(svg)
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+        y: Range<f64>,
+    ) -> Result<(), String> {
+        let e = |err: DrawingAreaErrorKind<DB::ErrorType>| err.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let n = self.bars.len();
+        let names: Vec<String> = self.bars.iter().map(|b| b.name.clone()).collect();
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(-0.5..n as f64 - 0.5, y.clone())
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n)
+            .x_label_formatter(&|x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 {
+                    names.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc(&self.y_label)
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(e)?;
+        let base = 0.0_f64.clamp(y.start, y.end);
+        for (i, b) in self.bars.iter().enumerate() {
+            let x = i as f64;
+            let color = PALETTE[i % PALETTE.len()];
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x - 0.3, base), (x + 0.3, b.value)],
+                    color.mix(0.7).filled(),
+                )))
+                .map_err(e)?;
+            if b.lo.is_finite() && b.hi.is_finite() {
+                let style = BLACK.stroke_width(2);
+                let lines = [
+                    vec![(x, b.lo), (x, b.hi)],
+                    vec![(x - 0.08, b.lo), (x + 0.08, b.lo)],
+                    vec![(x - 0.08, b.hi), (x + 0.08, b.hi)],
+                ];
+                chart
+                    .draw_series(lines.into_iter().map(|l| PathElement::new(l, style)))
+                    .map_err(e)?;
+            }
+        }
+        root.present().map_err(e)
+    }
+}
+
 /// Smallest and largest finite value, or `None` when there is none.
 fn extent(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     values.fold(None, |acc, v| match acc {
@@ -414,6 +560,36 @@ mod tests {
             .write_svg("/nonexistent-dir/deeper/p.svg")
             .unwrap_err();
         assert!(err.to_string().contains("/nonexistent-dir/deeper/p.svg"));
+    }
+
+    #[test]
+    fn bar_charts_name_each_bar_and_draw_its_interval() {
+        let svg = BarChart::new("Comfort", "comfort (mean rating)")
+            .bar("stationary", 4.2, 3.9, 4.5)
+            .bar("unshaped", 3.1, 2.5, 3.7)
+            .bar("shaped", 3.8, f64::NAN, f64::NAN)
+            .to_svg_string()
+            .unwrap();
+        for text in [
+            "Comfort",
+            "comfort (mean rating)",
+            "stationary",
+            "unshaped",
+            "shaped",
+        ] {
+            assert!(svg.contains(text), "missing {text:?}");
+        }
+        // Three bars; two intervals of three strokes each (the bar without one has none).
+        assert_eq!(svg.matches("<rect").count() - 1, 3, "{svg}");
+        assert_eq!(svg.matches("<polyline").count(), 6, "{svg}");
+        let nan = BarChart::new("n", "y")
+            .bar("a", f64::NAN, 0.0, 1.0)
+            .to_svg_string();
+        assert!(matches!(nan, Err(PlotError::NonFinite { .. })));
+        assert!(matches!(
+            BarChart::new("e", "y").to_svg_string(),
+            Err(PlotError::Empty(_))
+        ));
     }
 
     #[test]

@@ -7,3 +7,4 @@ pub mod log;
 pub mod run;
 pub mod shaper;
 pub mod sim;
+pub mod study;

@@ -222,6 +222,65 @@ pub enum EventMsg {
         /// The new state.
         state: String,
     },
+    /// A user-study session began (`/study/session`): who, which protocol, in which order.
+    StudySession {
+        /// The subject's id.
+        subject: String,
+        /// The protocol file's text, as run.
+        protocol: String,
+        /// The session's conditions in order, comma-separated.
+        order: String,
+        /// How the order was drawn: `latin N` (row N of the balanced Latin square) or
+        /// `random SEED`.
+        counterbalance: String,
+    },
+    /// A piece of subject data (`/study/subject`).
+    StudySubject {
+        /// The subject's id.
+        subject: String,
+        /// The measure (`biceps_circumference_cm`, ...).
+        measure: String,
+        /// The answer as given.
+        value: String,
+    },
+    /// A study block began or ended (`/study/block`): the condition boundaries.
+    StudyBlock {
+        /// The subject's id.
+        subject: String,
+        /// The block, from 1.
+        block: i64,
+        /// Its condition.
+        condition: String,
+        /// `start` or `end`.
+        phase: String,
+    },
+    /// A rating after a block (`/study/rating`).
+    StudyRating {
+        /// The subject's id.
+        subject: String,
+        /// The block rated, from 1.
+        block: i64,
+        /// Its condition.
+        condition: String,
+        /// The rating item.
+        item: String,
+        /// The rating, within the item's scale.
+        value: i64,
+    },
+    /// The forced choice between the moving conditions (`/study/choice`).
+    StudyChoice {
+        /// The subject's id.
+        subject: String,
+        /// The condition preferred.
+        condition: String,
+    },
+    /// The subject's free comment (`/study/comment`).
+    StudyComment {
+        /// The subject's id.
+        subject: String,
+        /// The comment.
+        comment: String,
+    },
 }
 
 impl LogMessage for EventMsg {
@@ -431,6 +490,38 @@ mod tests {
             },
             EventMsg::BusState {
                 state: "connected".into(),
+            },
+            EventMsg::StudySession {
+                subject: "p01".into(),
+                protocol: "name = \"t\"".into(),
+                order: "stationary,unshaped,shaped".into(),
+                counterbalance: "latin 0".into(),
+            },
+            EventMsg::StudySubject {
+                subject: "p01".into(),
+                measure: "biceps_cm".into(),
+                value: "31.5".into(),
+            },
+            EventMsg::StudyBlock {
+                subject: "p01".into(),
+                block: 1,
+                condition: "shaped".into(),
+                phase: "start".into(),
+            },
+            EventMsg::StudyRating {
+                subject: "p01".into(),
+                block: 1,
+                condition: "shaped".into(),
+                item: "comfort".into(),
+                value: 4,
+            },
+            EventMsg::StudyChoice {
+                subject: "p01".into(),
+                condition: "shaped".into(),
+            },
+            EventMsg::StudyComment {
+                subject: "p01".into(),
+                comment: "smoother".into(),
             },
         ]
     }
@@ -682,6 +773,21 @@ mod tests {
             ("note_played", &["kind", "lateness", "note"]),
             ("fault", &["joint", "kind", "message"]),
             ("bus_state", &["kind", "state"]),
+            (
+                "study_session",
+                &["counterbalance", "kind", "order", "protocol", "subject"],
+            ),
+            ("study_subject", &["kind", "measure", "subject", "value"]),
+            (
+                "study_block",
+                &["block", "condition", "kind", "phase", "subject"],
+            ),
+            (
+                "study_rating",
+                &["block", "condition", "item", "kind", "subject", "value"],
+            ),
+            ("study_choice", &["condition", "kind", "subject"]),
+            ("study_comment", &["comment", "kind", "subject"]),
         ];
         let props = |s: &Value| -> Vec<String> {
             let mut k: Vec<String> = s["properties"]

@@ -7,6 +7,7 @@
 use rosc::{OscMessage, OscPacket};
 use serde_json::Value;
 use shaper::ShaperType;
+use thirdarm_log::EventMsg;
 
 use super::args::{arity, flag, float, int, string, to_json};
 use super::framing::{split, Element};
@@ -16,6 +17,9 @@ use crate::config::{Config, JointIndex};
 
 /// Longest `/arm/condition` label kept.
 pub const MAX_LABEL: usize = 256;
+
+/// Longest text argument of a `/study/*` message (a protocol file, a comment).
+pub const MAX_STUDY_TEXT: usize = 16_384;
 
 /// What an accepted message asks for (a [`Command`] is large; it is handed on by value).
 #[allow(clippy::large_enum_variant)]
@@ -32,6 +36,10 @@ pub enum Action {
     },
     /// Label the experimental condition (logged).
     Condition(String),
+    /// A user-study record from `thirdarm study run` (`/study/*`), logged as an `/events`
+    /// kind; `/study/session` also has every joint's shaper design sent back, so the runner
+    /// knows the state it switches conditions from (docs/design.md, *User study*).
+    Study(EventMsg),
     /// An IMU's link angle for a joint (logged, and sent as telemetry).
     Imu {
         /// The joint.
@@ -63,7 +71,8 @@ pub struct Decoder {
 
 /// The addresses understood, for the "unknown address" reason.
 const ADDRESSES: &str = "/arm/{joint}/angle, /arm/note, /arm/shaper/enable, /arm/{joint}/shaper/enable, \
-                         /arm/{joint}/shaper, /arm/condition, /arm/torque, /arm/stop, /arm/home, /imu/{joint}/angle";
+                         /arm/{joint}/shaper, /arm/condition, /arm/torque, /arm/stop, /arm/home, /imu/{joint}/angle, \
+                         /study/session, /study/subject, /study/block, /study/rating, /study/choice, /study/comment";
 
 impl Decoder {
     /// A decoder for `cfg`'s joints, notes and limits.
@@ -217,6 +226,7 @@ impl Decoder {
                         .map_err(|r| ctx(r.0))?
                 }
             }
+            ["study", what] => return study(what, a).map(Action::Study).map_err(ctx),
             ["imu", j, "angle"] => {
                 let joint = self.joint(j, addr)?;
                 arity(a, 1..=1, "f (link angle rad)").map_err(ctx)?;
@@ -234,6 +244,90 @@ impl Decoder {
             at_unix_ns: at.filter(|&t| t > now),
         })
     }
+}
+
+/// A `/study/{what}` message as its `/events` record, or why not (the address is added by the
+/// caller).
+fn study(what: &str, a: &[rosc::OscType]) -> Result<EventMsg, String> {
+    let text = |i: usize, name: &str| -> Result<String, String> {
+        let s = string(a, i, name)?;
+        if s.len() > MAX_STUDY_TEXT {
+            return Err(format!(
+                "{name} of {} bytes is longer than {MAX_STUDY_TEXT}",
+                s.len()
+            ));
+        }
+        Ok(s.to_owned())
+    };
+    Ok(match what {
+        "session" => {
+            arity(
+                a,
+                4..=4,
+                "s s s s (subject, protocol, order, counterbalance)",
+            )?;
+            EventMsg::StudySession {
+                subject: text(0, "subject")?,
+                protocol: text(1, "protocol")?,
+                order: text(2, "order")?,
+                counterbalance: text(3, "counterbalance")?,
+            }
+        }
+        "subject" => {
+            arity(a, 3..=3, "s s s (subject, measure, value)")?;
+            EventMsg::StudySubject {
+                subject: text(0, "subject")?,
+                measure: text(1, "measure")?,
+                value: text(2, "value")?,
+            }
+        }
+        "block" => {
+            arity(a, 4..=4, "s i s s (subject, block, condition, start|end)")?;
+            let phase = text(3, "phase")?;
+            if phase != "start" && phase != "end" {
+                return Err(format!("phase \"{phase}\" must be start or end"));
+            }
+            EventMsg::StudyBlock {
+                subject: text(0, "subject")?,
+                block: int(a, 1, "block")?,
+                condition: text(2, "condition")?,
+                phase,
+            }
+        }
+        "rating" => {
+            arity(
+                a,
+                5..=5,
+                "s i s s i (subject, block, condition, item, value)",
+            )?;
+            EventMsg::StudyRating {
+                subject: text(0, "subject")?,
+                block: int(a, 1, "block")?,
+                condition: text(2, "condition")?,
+                item: text(3, "item")?,
+                value: int(a, 4, "value")?,
+            }
+        }
+        "choice" => {
+            arity(a, 2..=2, "s s (subject, condition)")?;
+            EventMsg::StudyChoice {
+                subject: text(0, "subject")?,
+                condition: text(1, "condition")?,
+            }
+        }
+        "comment" => {
+            arity(a, 2..=2, "s s (subject, comment)")?;
+            EventMsg::StudyComment {
+                subject: text(0, "subject")?,
+                comment: text(1, "comment")?,
+            }
+        }
+        _ => {
+            return Err(format!(
+                "is not a study message: the daemon understands {ADDRESSES}"
+            ))
+        }
+    })
 }
 
 /// The address (as far as it can be read) and the decoded message, or why it could not be.
@@ -274,4 +368,84 @@ fn parse_message(bytes: &[u8]) -> (String, Result<OscMessage, String>) {
         Ok((_, OscPacket::Bundle(_))) => Err("a bundle where a message was expected".into()),
     };
     (address, r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rosc::OscType::{Int as I, String as S};
+
+    fn decode(addr: &str, args: Vec<rosc::OscType>) -> Result<Action, String> {
+        let bytes = rosc::encoder::encode(&OscPacket::Message(OscMessage {
+            addr: addr.into(),
+            args,
+        }))
+        .unwrap();
+        let mut d = Decoder::new(&Config::builtin_sim()).decode(&bytes, 0);
+        d.remove(0).result
+    }
+
+    #[test]
+    fn study_messages_become_their_events() {
+        let s = |v: &str| S(v.into());
+        assert_eq!(
+            decode(
+                "/study/rating",
+                vec![s("p1"), I(2), s("shaped"), s("comfort"), I(4)]
+            ),
+            Ok(Action::Study(EventMsg::StudyRating {
+                subject: "p1".into(),
+                block: 2,
+                condition: "shaped".into(),
+                item: "comfort".into(),
+                value: 4,
+            }))
+        );
+        assert_eq!(
+            decode("/study/block", vec![s("p1"), I(1), s("zv"), s("end")]),
+            Ok(Action::Study(EventMsg::StudyBlock {
+                subject: "p1".into(),
+                block: 1,
+                condition: "zv".into(),
+                phase: "end".into(),
+            }))
+        );
+        assert_eq!(
+            decode("/study/choice", vec![s("p1"), s("unshaped")]),
+            Ok(Action::Study(EventMsg::StudyChoice {
+                subject: "p1".into(),
+                condition: "unshaped".into(),
+            }))
+        );
+    }
+
+    #[test]
+    fn malformed_study_messages_are_refused_with_the_address_and_reason() {
+        let s = |v: &str| S(v.into());
+        let e = decode(
+            "/study/rating",
+            vec![s("p1"), I(2), s("shaped"), s("comfort")],
+        )
+        .unwrap_err();
+        assert_eq!(
+            e,
+            "/study/rating expects s i s s i (subject, block, condition, item, value), got 4 argument(s)"
+        );
+        let e = decode("/study/block", vec![s("p1"), I(1), s("zv"), s("middle")]).unwrap_err();
+        assert_eq!(e, "/study/block phase \"middle\" must be start or end");
+        let e = decode(
+            "/study/comment",
+            vec![s("p1"), s(&"x".repeat(MAX_STUDY_TEXT + 1))],
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("comment of 16385 bytes is longer than 16384"),
+            "{e}"
+        );
+        let e = decode("/study/ratings", vec![]).unwrap_err();
+        assert!(
+            e.starts_with("/study/ratings is not a study message"),
+            "{e}"
+        );
+    }
 }

@@ -20,6 +20,7 @@ use super::timetag::Due;
 use super::OscSink;
 use crate::command::{Command, DesignParams, Timed};
 use crate::config::{Config, IpRange, JointIndex};
+use crate::control::core::ActiveShaper;
 use crate::telemetry::Telemetry;
 
 /// Most timetagged commands waiting at once; more are refused. They wait in the control core's
@@ -208,6 +209,16 @@ impl ForeignHosts {
 }
 
 /// Wall-clock time, ns since the Unix epoch.
+/// The arguments of `/arm/{joint}/shaper/active`: type (`none` without one), wn, zeta, enabled.
+fn shaper_args(s: &ActiveShaper) -> Vec<OscType> {
+    vec![
+        OscType::String(s.kind.map_or("none", |k| k.name()).into()),
+        OscType::Float(s.wn as f32),
+        OscType::Float(s.zeta as f32),
+        OscType::Int(i32::from(s.enabled)),
+    ]
+}
+
 fn unix_now_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -346,6 +357,13 @@ impl Server {
                 self.sink.event(now, EventMsg::Condition { label });
                 Ok(())
             }
+            Action::Study(event) => {
+                if matches!(event, EventMsg::StudySession { .. }) {
+                    self.send_shaper_state();
+                }
+                self.sink.event(now, event);
+                Ok(())
+            }
             Action::Imu { joint, angle } => {
                 self.telemetry.set_link(joint, angle);
                 self.sink.link(now, joint, LinkMsg { angle });
@@ -423,18 +441,22 @@ impl Server {
                 continue;
             }
             if *seen != 0 {
-                let kind = s.kind.map_or("none", |k| k.name());
-                self.replier.send(
-                    &self.shaper_addrs[i],
-                    vec![
-                        OscType::String(kind.into()),
-                        OscType::Float(s.wn as f32),
-                        OscType::Float(s.zeta as f32),
-                        OscType::Int(i32::from(s.enabled)),
-                    ],
-                );
+                self.replier.send(&self.shaper_addrs[i], shaper_args(&s));
             }
             *seen = version;
+        }
+    }
+
+    /// `/arm/{joint}/shaper/active` for every joint whose design the core has published,
+    /// changed or not: a study runner learns the state it will switch conditions from (a
+    /// switch to the state in effect changes nothing, so it would get no reply).
+    fn send_shaper_state(&mut self) {
+        self.send_shaper_changes();
+        for (i, addr) in self.shaper_addrs.iter().enumerate() {
+            let (version, s) = self.telemetry.shaper(JointIndex::new(i));
+            if version != 0 {
+                self.replier.send(addr, shaper_args(&s));
+            }
         }
     }
 

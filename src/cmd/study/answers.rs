@@ -1,0 +1,388 @@
+//! Where a session's answers come from: the terminal (a prompt per question, asked again on bad
+//! input) or a tablet over OSC (docs/design.md, *User study*: `/study/ask...` out,
+//! `/study/rating s i`, `/study/choice s`, `/study/comment s` in, each acknowledged or refused
+//! with the reason on the tablet's address). Either way an answer is handed to the caller, which
+//! stores it, before it is acknowledged: an acknowledged answer is never lost.
+
+use std::io::{BufRead, Write};
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use rosc::{OscMessage, OscPacket, OscType};
+use thirdarm_study::protocol::Item;
+
+use super::daemon::messages;
+
+/// How often the tablet is asked again for what is still missing (a tablet that joined late or
+/// lost a datagram catches up).
+const ASK_AGAIN: Duration = Duration::from_secs(3);
+
+/// The source of a session's answers.
+pub enum Answers {
+    /// Prompts on stdout, answers on stdin.
+    Terminal,
+    /// A tablet over OSC.
+    Tablet(Tablet),
+}
+
+impl Answers {
+    /// Ask `items` (of one block) until each is answered; `store(item, value)` keeps each
+    /// answer before it is acknowledged.
+    pub fn ratings(
+        &mut self,
+        context: &str,
+        items: &[&Item],
+        store: &mut dyn FnMut(&Item, i64) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        match self {
+            Answers::Terminal => {
+                println!("{context}");
+                for item in items {
+                    let prompt = format!(
+                        "{} ({}-{}): {} ",
+                        item.name, item.min, item.max, item.question
+                    );
+                    let v = ask(&prompt, |s| rating(item, s))?;
+                    store(item, v)?;
+                }
+                Ok(())
+            }
+            Answers::Tablet(t) => t.ratings(items, store),
+        }
+    }
+
+    /// The forced choice among `options`.
+    pub fn choice(&mut self, options: &[&str]) -> anyhow::Result<String> {
+        match self {
+            Answers::Terminal => ask(
+                &format!(
+                    "Which moving condition did you prefer? ({}) ",
+                    options.join(", ")
+                ),
+                |s| {
+                    options
+                        .iter()
+                        .find(|o| **o == s)
+                        .map(|o| o.to_string())
+                        .ok_or_else(|| format!("please answer one of {}", options.join(", ")))
+                },
+            ),
+            Answers::Tablet(t) => t.choice(options),
+        }
+    }
+
+    /// The free comment (may be empty).
+    pub fn comment(&mut self) -> anyhow::Result<String> {
+        match self {
+            Answers::Terminal => ask("Any comment? (one line, may be empty) ", |s| {
+                Ok(s.to_owned())
+            }),
+            Answers::Tablet(t) => t.comment(),
+        }
+    }
+
+    /// Answers refused so far (malformed, out of range, not asked).
+    pub fn refused(&self) -> usize {
+        match self {
+            Answers::Terminal => 0,
+            Answers::Tablet(t) => t.refused,
+        }
+    }
+}
+
+/// A subject measure asked in the terminal (any text but an empty one).
+pub fn measure(name: &str, question: &str) -> anyhow::Result<String> {
+    ask(&format!("{name}: {question} "), |s| {
+        if s.is_empty() {
+            Err("please give a value".into())
+        } else {
+            Ok(s.to_owned())
+        }
+    })
+}
+
+/// A rating as typed: a whole number within the item's scale.
+fn rating(item: &Item, s: &str) -> Result<i64, String> {
+    let v: i64 = s.parse().map_err(|_| {
+        if s.is_empty() {
+            "no answer".to_string()
+        } else {
+            format!("\"{s}\" is not a whole number")
+        }
+    })?;
+    if (item.min..=item.max).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{v} is outside {}'s scale {}-{}",
+            item.name, item.min, item.max
+        ))
+    }
+}
+
+/// Prompt on stdout and read stdin lines until `parse` accepts one; the reason is shown and the
+/// question put again otherwise.
+fn ask<T>(prompt: &str, parse: impl Fn(&str) -> Result<T, String>) -> anyhow::Result<T> {
+    let stdin = std::io::stdin();
+    loop {
+        print!("{prompt}");
+        std::io::stdout().flush()?;
+        let mut line = String::new();
+        if stdin.lock().read_line(&mut line)? == 0 {
+            bail!(
+                "the terminal's input ended before every answer was given; the answers given \
+                 are kept: run the same command again to resume"
+            );
+        }
+        match parse(line.trim()) {
+            Ok(v) => return Ok(v),
+            Err(why) => println!("  {why}: please answer again"),
+        }
+    }
+}
+
+/// A tablet on the network: asked on its address, answering to the runner's port.
+pub struct Tablet {
+    socket: UdpSocket,
+    tablet: SocketAddr,
+    refused: usize,
+}
+
+/// What became of a message from the tablet.
+enum Taken {
+    /// Accepted; everything asked is answered.
+    Done,
+    /// Accepted or refused; more is asked.
+    More,
+    /// Not an answer to what is asked now.
+    NotAsked,
+}
+
+impl Tablet {
+    /// Listen on `listen` for the tablet at `tablet`.
+    pub fn bind(listen: SocketAddr, tablet: SocketAddr) -> anyhow::Result<Tablet> {
+        let socket = UdpSocket::bind(listen)
+            .with_context(|| format!("listening for the tablet on {listen}"))?;
+        socket.set_read_timeout(Some(Duration::from_millis(100)))?;
+        Ok(Tablet {
+            socket,
+            tablet,
+            refused: 0,
+        })
+    }
+
+    fn send(&self, addr: &str, args: Vec<OscType>) -> anyhow::Result<()> {
+        let bytes = rosc::encoder::encode(&OscPacket::Message(OscMessage {
+            addr: addr.into(),
+            args,
+        }))
+        .map_err(|e| anyhow::anyhow!("encoding {addr}: {e}"))?;
+        self.socket
+            .send_to(&bytes, self.tablet)
+            .with_context(|| format!("sending {addr} to the tablet at {}", self.tablet))?;
+        Ok(())
+    }
+
+    fn refuse(&mut self, what: &str, why: String) -> anyhow::Result<()> {
+        self.refused += 1;
+        eprintln!("refused {what} from the tablet: {why}");
+        self.send(
+            "/study/refused",
+            vec![OscType::String(what.into()), OscType::String(why)],
+        )
+    }
+
+    /// The next message from the tablet's host, or `None` after the read timeout. Datagrams
+    /// from other hosts are ignored; undecodable ones refused.
+    fn next(&mut self) -> anyhow::Result<Vec<OscMessage>> {
+        let mut buf = [0u8; 65_536];
+        let (n, from) = match self.socket.recv_from(&mut buf) {
+            Ok(r) => r,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return Ok(Vec::new())
+            }
+            Err(e) => return Err(e.into()),
+        };
+        if from.ip() != self.tablet.ip() {
+            return Ok(Vec::new());
+        }
+        match rosc::decoder::decode_udp(&buf[..n]) {
+            Ok((_, p)) => Ok(messages(p)),
+            Err(e) => {
+                self.refuse("", format!("not an OSC packet: {e}"))?;
+                Ok(Vec::new())
+            }
+        }
+    }
+
+    /// Ask (at once, then every [`ASK_AGAIN`] for what `state` still lacks) and take the
+    /// tablet's messages until `take` has all it asked for; what answers nothing asked is
+    /// refused.
+    fn wait<S>(
+        &mut self,
+        state: &mut S,
+        ask: impl Fn(&Tablet, &S) -> anyhow::Result<()>,
+        mut take: impl FnMut(&mut Tablet, &mut S, &OscMessage) -> anyhow::Result<Taken>,
+    ) -> anyhow::Result<()> {
+        ask(self, state)?;
+        let mut asked = Instant::now();
+        loop {
+            for m in self.next()? {
+                match take(self, state, &m)? {
+                    Taken::Done => return Ok(()),
+                    Taken::More => {}
+                    Taken::NotAsked => {
+                        let why = format!("{} is not asked now", m.addr);
+                        self.refuse(&m.addr, why)?;
+                    }
+                }
+            }
+            if asked.elapsed() >= ASK_AGAIN {
+                ask(self, state)?;
+                asked = Instant::now();
+            }
+        }
+    }
+
+    fn ratings(
+        &mut self,
+        items: &[&Item],
+        store: &mut dyn FnMut(&Item, i64) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let mut missing: Vec<&Item> = items.to_vec();
+        let ask = |t: &Tablet, missing: &Vec<&Item>| {
+            for i in missing {
+                t.send(
+                    "/study/ask",
+                    vec![
+                        OscType::String(i.name.clone()),
+                        OscType::String(i.question.clone()),
+                        OscType::Int(i.min as i32),
+                        OscType::Int(i.max as i32),
+                    ],
+                )?;
+            }
+            Ok(())
+        };
+        self.wait(&mut missing, ask, |t, missing, m| {
+            if m.addr != "/study/rating" {
+                return Ok(Taken::NotAsked);
+            }
+            let (name, value) = match &m.args[..] {
+                [OscType::String(n), v] => match int(v) {
+                    Some(v) => (n.as_str(), v),
+                    None => {
+                        t.refuse(&m.addr, format!("value must be an integer (i), got {v:?}"))?;
+                        return Ok(Taken::More);
+                    }
+                },
+                args => {
+                    let why = format!("expects s i (item, value), got {} argument(s)", args.len());
+                    t.refuse(&m.addr, why)?;
+                    return Ok(Taken::More);
+                }
+            };
+            let Some(at) = missing.iter().position(|i| i.name == name) else {
+                let asked: Vec<&str> = missing.iter().map(|i| i.name.as_str()).collect();
+                let why = format!(
+                    "item \"{name}\" is not asked now: rate {}",
+                    asked.join(", ")
+                );
+                t.refuse(&m.addr, why)?;
+                return Ok(Taken::More);
+            };
+            let item = missing[at];
+            if let Err(why) = rating(item, &value.to_string()) {
+                t.refuse(&m.addr, why)?;
+                return Ok(Taken::More);
+            }
+            store(item, value)?;
+            t.send(
+                "/study/ack",
+                vec![OscType::String(name.into()), OscType::Int(value as i32)],
+            )?;
+            missing.remove(at);
+            Ok(if missing.is_empty() {
+                Taken::Done
+            } else {
+                Taken::More
+            })
+        })
+    }
+
+    fn choice(&mut self, options: &[&str]) -> anyhow::Result<String> {
+        let mut chosen: Option<String> = None;
+        let ask = |t: &Tablet, _: &Option<String>| {
+            t.send(
+                "/study/ask/choice",
+                options
+                    .iter()
+                    .map(|o| OscType::String(o.to_string()))
+                    .collect(),
+            )
+        };
+        self.wait(&mut chosen, ask, |t, chosen, m| {
+            if m.addr != "/study/choice" {
+                return Ok(Taken::NotAsked);
+            }
+            match &m.args[..] {
+                [OscType::String(c)] if options.contains(&c.as_str()) => {
+                    t.send("/study/ack/choice", vec![OscType::String(c.clone())])?;
+                    *chosen = Some(c.clone());
+                    Ok(Taken::Done)
+                }
+                [OscType::String(c)] => {
+                    let why = format!("\"{c}\" is not one of {}", options.join(", "));
+                    t.refuse(&m.addr, why)?;
+                    Ok(Taken::More)
+                }
+                args => {
+                    let why = format!("expects s (condition), got {} argument(s)", args.len());
+                    t.refuse(&m.addr, why)?;
+                    Ok(Taken::More)
+                }
+            }
+        })?;
+        Ok(chosen.expect("set when done"))
+    }
+
+    fn comment(&mut self) -> anyhow::Result<String> {
+        let mut comment: Option<String> = None;
+        let ask = |t: &Tablet, _: &Option<String>| t.send("/study/ask/comment", vec![]);
+        self.wait(&mut comment, ask, |t, comment, m| {
+            if m.addr != "/study/comment" {
+                return Ok(Taken::NotAsked);
+            }
+            match &m.args[..] {
+                [OscType::String(c)] => {
+                    t.send("/study/ack/comment", vec![])?;
+                    *comment = Some(c.clone());
+                    Ok(Taken::Done)
+                }
+                args => {
+                    let why = format!("expects s (text), got {} argument(s)", args.len());
+                    t.refuse(&m.addr, why)?;
+                    Ok(Taken::More)
+                }
+            }
+        })?;
+        Ok(comment.expect("set when done"))
+    }
+}
+
+/// An OSC integer, or an integral float (tablet apps send either).
+fn int(v: &OscType) -> Option<i64> {
+    match v {
+        OscType::Int(i) => Some(i64::from(*i)),
+        OscType::Long(i) => Some(*i),
+        OscType::Float(f) if f.fract() == 0.0 && f.abs() < 1e9 => Some(*f as i64),
+        OscType::Double(f) if f.fract() == 0.0 && f.abs() < 1e9 => Some(*f as i64),
+        _ => None,
+    }
+}

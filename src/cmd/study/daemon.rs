@@ -1,0 +1,364 @@
+//! The study runner's OSC link to the daemon: commands out to its `osc.listen`, its replies in
+//! on the runner's port (the daemon's `osc.reply`), and, under `--sim`, the daemon itself as a
+//! child process.
+//!
+//! Conditions are switched with the daemon's own messages (`/arm/{joint}/shaper`,
+//! `/arm/{joint}/shaper/enable`) and a switch counts only once the daemon's
+//! `/arm/{joint}/shaper/active` reply shows it in effect (docs/design.md, *User study*). A switch
+//! to the state in effect changes nothing and gets no reply, so the runner tracks each joint's
+//! state from the replies, starting from the full state the daemon sends on `/study/session`.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use rosc::{OscMessage, OscPacket, OscType};
+
+/// How long the daemon has to confirm a condition switch.
+const SWITCH_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long the daemon has to drive the servos (telemetry flowing) after the runner starts.
+const READY_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// A joint's shaper as the daemon reports it in effect.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Active {
+    /// The type (`none` without a shaper).
+    pub kind: String,
+    /// Design natural frequency, rad/s.
+    pub wn: f32,
+    /// Design damping ratio.
+    pub zeta: f32,
+    /// Shaping on.
+    pub enabled: bool,
+}
+
+impl Active {
+    /// Whether `self` has `other`'s design (type, and wn and zeta to the f32 of the reply).
+    fn same_design(&self, other: &Active) -> bool {
+        let near = |a: f32, b: f32| (a - b).abs() <= 1e-5 * b.abs().max(1.0);
+        self.kind == other.kind && near(self.wn, other.wn) && near(self.zeta, other.zeta)
+    }
+
+    /// Whether `self` is `target`: its design, on or off alike.
+    fn is(&self, target: &Active) -> bool {
+        self.same_design(target) && self.enabled == target.enabled
+    }
+}
+
+enum Reply {
+    Shaper(String, Active),
+    Error(String),
+}
+
+/// A `thirdarm run --sim` child, stopped with SIGTERM (a rest move and a finished log).
+struct SimChild {
+    child: Child,
+    log: Option<PathBuf>,
+}
+
+/// The link to one daemon.
+pub struct DaemonLink {
+    osc: SocketAddr,
+    socket: UdpSocket,
+    replies: mpsc::Receiver<Reply>,
+    ready: Arc<AtomicBool>,
+    /// Each joint's shaper in effect, as last reported.
+    pub state: BTreeMap<String, Active>,
+    sim: Option<SimChild>,
+}
+
+impl DaemonLink {
+    /// Link to the daemon at `osc`, receiving its replies on `replies`.
+    pub fn connect(osc: SocketAddr, replies: SocketAddr) -> anyhow::Result<DaemonLink> {
+        let listen = UdpSocket::bind(replies)
+            .with_context(|| format!("receiving the daemon's replies on {replies}"))?;
+        Self::with_socket(osc, listen, None)
+    }
+
+    /// Start `thirdarm run --sim` with its log in `logs` and its replies to `replies`, and link
+    /// to it.
+    pub fn start_sim(replies: SocketAddr, logs: &Path) -> anyhow::Result<DaemonLink> {
+        let listen = UdpSocket::bind(replies)
+            .with_context(|| format!("receiving the daemon's replies on {replies}"))?;
+        let reply_to = listen.local_addr()?;
+        let mut cmd = Command::new(std::env::current_exe()?);
+        cmd.args(["run", "--sim", "--no-realtime", "--listen", "127.0.0.1:0"])
+            .arg("--reply")
+            .arg(reply_to.to_string())
+            .arg("--log-dir")
+            .arg(logs)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        // SAFETY: prctl is async-signal-safe and touches no memory of the parent. The daemon is
+        // told to stop (SIGTERM: a rest move, a finished log) when the runner dies, so a killed
+        // session leaves no arm running.
+        unsafe {
+            use std::os::unix::process::CommandExt;
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let mut child = cmd.spawn().context("starting thirdarm run --sim")?;
+        let stderr = child.stderr.take().expect("piped");
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut running = false;
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if running {
+                    eprintln!("daemon: {line}");
+                } else if let Some(rest) = line.split("thirdarm running: OSC on ").nth(1) {
+                    running = true;
+                    let _ = tx.send(rest.to_owned());
+                } else {
+                    eprintln!("daemon: {line}");
+                }
+            }
+        });
+        let running = match rx.recv_timeout(READY_TIMEOUT) {
+            Ok(r) => r,
+            Err(_) => {
+                let _ = child.kill();
+                bail!("the simulated daemon did not start within {READY_TIMEOUT:?}");
+            }
+        };
+        let osc: SocketAddr = running
+            .split(' ')
+            .next()
+            .unwrap_or_default()
+            .parse()
+            .with_context(|| format!("the daemon's running line: {running}"))?;
+        let log = running.rsplit(", log ").next().map(PathBuf::from);
+        Self::with_socket(osc, listen, Some(SimChild { child, log }))
+    }
+
+    fn with_socket(
+        osc: SocketAddr,
+        listen: UdpSocket,
+        sim: Option<SimChild>,
+    ) -> anyhow::Result<DaemonLink> {
+        let ready = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = mpsc::channel();
+        let flag = ready.clone();
+        std::thread::spawn(move || receive(&listen, &tx, &flag));
+        let bind = if osc.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+        Ok(DaemonLink {
+            osc,
+            socket: UdpSocket::bind(bind)?,
+            replies: rx,
+            ready,
+            state: BTreeMap::new(),
+            sim,
+        })
+    }
+
+    /// The log file of the daemon this runner started, if it did.
+    pub fn sim_log(&self) -> Option<&Path> {
+        self.sim.as_ref().and_then(|s| s.log.as_deref())
+    }
+
+    /// Send one message to the daemon.
+    pub fn send(&self, addr: &str, args: Vec<OscType>) -> anyhow::Result<()> {
+        let bytes = rosc::encoder::encode(&OscPacket::Message(OscMessage {
+            addr: addr.into(),
+            args,
+        }))
+        .map_err(|e| anyhow::anyhow!("encoding {addr}: {e}"))?;
+        self.socket
+            .send_to(&bytes, self.osc)
+            .with_context(|| format!("sending {addr} to the daemon at {}", self.osc))?;
+        Ok(())
+    }
+
+    /// Wait until the daemon drives the servos: its position telemetry arrives.
+    pub fn wait_ready(&mut self) -> anyhow::Result<()> {
+        let deadline = Instant::now() + READY_TIMEOUT;
+        while !self.ready.load(Ordering::Relaxed) {
+            if Instant::now() > deadline {
+                bail!(
+                    "no telemetry from the daemon at {} within {READY_TIMEOUT:?}: is it running, \
+                     with osc.reply (--reply) set to this runner's --replies address and \
+                     osc.telemetry_hz above 0?",
+                    self.osc
+                );
+            }
+            self.pump(Duration::from_millis(50));
+        }
+        Ok(())
+    }
+
+    /// Begin a session: `/study/session`, answered with every joint's shaper in effect.
+    pub fn begin(&mut self, args: Vec<OscType>) -> anyhow::Result<()> {
+        self.send("/study/session", args)?;
+        let deadline = Instant::now() + SWITCH_TIMEOUT;
+        while self.state.is_empty() {
+            if Instant::now() > deadline {
+                bail!("the daemon did not report its shaper designs on /study/session");
+            }
+            self.pump(Duration::from_millis(20));
+        }
+        // The designs come in one burst; the rest of it follows within microseconds.
+        self.pump(Duration::from_millis(200));
+        Ok(())
+    }
+
+    /// Put each joint of `targets` into its state and wait until the daemon reports every one
+    /// in effect.
+    pub fn switch(&mut self, targets: &BTreeMap<String, Active>) -> anyhow::Result<()> {
+        for (joint, target) in targets {
+            let now = self.state.get(joint);
+            if now.is_some_and(|s| s.is(target)) {
+                continue;
+            }
+            if target.kind != "none" && now.is_none_or(|s| !s.same_design(target)) {
+                self.send(
+                    &format!("/arm/{joint}/shaper"),
+                    vec![
+                        OscType::String(target.kind.clone()),
+                        OscType::Float(target.wn),
+                        OscType::Float(target.zeta),
+                    ],
+                )?;
+            }
+            if now.is_none_or(|s| s.enabled != target.enabled) {
+                self.send(
+                    &format!("/arm/{joint}/shaper/enable"),
+                    vec![OscType::Int(i32::from(target.enabled))],
+                )?;
+            }
+        }
+        let deadline = Instant::now() + SWITCH_TIMEOUT;
+        let mut errors = Vec::new();
+        loop {
+            let pending: Vec<&String> = targets
+                .iter()
+                .filter(|(j, t)| !self.state.get(*j).is_some_and(|s| s.is(t)))
+                .map(|(j, _)| j)
+                .collect();
+            if pending.is_empty() {
+                return Ok(());
+            }
+            if Instant::now() > deadline {
+                bail!(
+                    "the daemon did not confirm the switch of {} within {SWITCH_TIMEOUT:?} \
+                     (wanted {:?}, in effect {:?}){}",
+                    pending
+                        .iter()
+                        .map(|j| j.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    targets,
+                    self.state,
+                    if errors.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; the daemon said: {}", errors.join("; "))
+                    }
+                );
+            }
+            errors.extend(self.pump(Duration::from_millis(20)));
+        }
+    }
+
+    /// Take the replies that arrive within `wait`: shaper states into [`Self::state`]; errors
+    /// are printed and returned.
+    fn pump(&mut self, wait: Duration) -> Vec<String> {
+        let mut errors = Vec::new();
+        let deadline = Instant::now() + wait;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.replies.recv_timeout(left) {
+                Ok(Reply::Shaper(joint, a)) => {
+                    self.state.insert(joint, a);
+                }
+                Ok(Reply::Error(e)) => {
+                    eprintln!("daemon error: {e}");
+                    errors.push(e);
+                }
+                Err(_) => return errors,
+            }
+        }
+    }
+
+    /// Stop the daemon this runner started (a rest move, then its log finished).
+    pub fn stop(&mut self) -> anyhow::Result<()> {
+        if let Some(mut sim) = self.sim.take() {
+            // SAFETY: kill(2) on our own child's pid.
+            unsafe {
+                libc::kill(sim.child.id() as libc::pid_t, libc::SIGTERM);
+            }
+            let status = sim.child.wait()?;
+            if !status.success() {
+                bail!("the simulated daemon ended with {status}");
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for DaemonLink {
+    fn drop(&mut self) {
+        let _ = self.stop();
+    }
+}
+
+/// The receiving thread: shaper states and errors to the runner, telemetry to the ready flag.
+fn receive(socket: &UdpSocket, tx: &mpsc::Sender<Reply>, ready: &AtomicBool) {
+    let mut buf = vec![0u8; 65_536];
+    loop {
+        let Ok((n, _)) = socket.recv_from(&mut buf) else {
+            return;
+        };
+        let Ok((_, packet)) = rosc::decoder::decode_udp(&buf[..n]) else {
+            continue;
+        };
+        for m in messages(packet) {
+            let parts: Vec<&str> = m.addr.split('/').collect();
+            let reply = match (parts.as_slice(), &m.args[..]) {
+                (["", "arm", _, "position"], _) => {
+                    ready.store(true, Ordering::Relaxed);
+                    continue;
+                }
+                (
+                    ["", "arm", joint, "shaper", "active"],
+                    [OscType::String(kind), OscType::Float(wn), OscType::Float(zeta), OscType::Int(on)],
+                ) => Reply::Shaper(
+                    joint.to_string(),
+                    Active {
+                        kind: kind.clone(),
+                        wn: *wn,
+                        zeta: *zeta,
+                        enabled: *on != 0,
+                    },
+                ),
+                (["", "arm", "error"], [OscType::String(e)]) => Reply::Error(e.clone()),
+                _ => continue,
+            };
+            if tx.send(reply).is_err() {
+                return;
+            }
+        }
+    }
+}
+
+/// The messages of a packet, bundles unpacked.
+pub fn messages(packet: OscPacket) -> Vec<OscMessage> {
+    let mut out = Vec::new();
+    let mut stack = vec![packet];
+    while let Some(p) = stack.pop() {
+        match p {
+            OscPacket::Message(m) => out.push(m),
+            OscPacket::Bundle(b) => stack.extend(b.content.into_iter().rev()),
+        }
+    }
+    out
+}

@@ -1,0 +1,338 @@
+//! `thirdarm study run`: one subject's session, from enrolment to the last comment, resumable.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use rosc::OscType;
+use thirdarm_study::protocol::{Protocol, Shaping, Step};
+use thirdarm_study::table::{Kind, Progress, Row};
+
+use super::answers::{self, Answers, Tablet};
+use super::daemon::{Active, DaemonLink};
+use super::dir::StudyDir;
+use super::RunArgs;
+use crate::cli::{CmdError, CmdResult};
+
+/// Run a session.
+pub fn run(args: RunArgs) -> CmdResult {
+    let text = std::fs::read_to_string(&args.protocol)
+        .map_err(|e| CmdError::Invalid(format!("cannot read {}: {e}", args.protocol.display())))?;
+    let protocol = Protocol::parse(&text)
+        .map_err(|e| CmdError::Invalid(format!("{}: {e}", args.protocol.display())))?;
+    if args.subject.is_empty()
+        || !args
+            .subject
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        return Err(CmdError::Invalid(format!(
+            "--subject \"{}\": use letters, digits, '-' and '_' only",
+            args.subject
+        )));
+    }
+    if let Some(c) = protocol
+        .conditions
+        .iter()
+        .find(|c| Protocol::shaping(c) == Shaping::Fitted)
+    {
+        return Err(CmdError::Invalid(format!(
+            "{}: condition {c}: the calibration block is not available yet; use shaped or a \
+             shaper type",
+            args.protocol.display()
+        )));
+    }
+    let mut given = BTreeMap::new();
+    for m in &args.measure {
+        let Some((name, value)) = m.split_once('=') else {
+            return Err(CmdError::Invalid(format!(
+                "--measure {m}: expected NAME=VALUE"
+            )));
+        };
+        if !protocol.measures.iter().any(|x| x.name == name) {
+            let names: Vec<&str> = protocol.measures.iter().map(|x| x.name.as_str()).collect();
+            return Err(CmdError::Invalid(format!(
+                "--measure {m}: the protocol's measures are {}",
+                names.join(", ")
+            )));
+        }
+        given.insert(name.to_owned(), value.to_owned());
+    }
+
+    let dir = StudyDir::open(&args.dir)?;
+    let enrolment = dir.enrol(&args.subject, &protocol)?;
+    let order: Vec<usize> = enrolment
+        .order
+        .iter()
+        .map(|c| protocol.conditions.iter().position(|p| p == c))
+        .collect::<Option<_>>()
+        .ok_or_else(|| {
+            CmdError::Invalid(format!(
+                "subject {} was enrolled with the order {:?}, which names conditions the \
+                 protocol does not have",
+                args.subject, enrolment.order
+            ))
+        })?;
+    let blocks = protocol.blocks(&order);
+    let progress = Progress::of(&dir.rows()?, &args.subject, &blocks).map_err(CmdError::Invalid)?;
+    let first = progress.first_incomplete(&protocol, blocks.len());
+    println!(
+        "study {}: subject {} (enrolment {}, {}), blocks {}{}",
+        protocol.name,
+        args.subject,
+        enrolment.number,
+        enrolment.counterbalance,
+        blocks.join(" "),
+        match first {
+            Some(1) | None if progress.rated.is_empty() => String::new(),
+            Some(b) => format!("; resuming at block {b}"),
+            None => "; every block is rated".into(),
+        }
+    );
+
+    let mut answers = match (args.tablet, args.tablet_listen) {
+        (Some(tablet), Some(listen)) => Answers::Tablet(Tablet::bind(listen, tablet)?),
+        _ => Answers::Terminal,
+    };
+    let mut link = if args.sim {
+        DaemonLink::start_sim(args.replies, &dir.path().join("logs"))?
+    } else {
+        DaemonLink::connect(args.daemon, args.replies)?
+    };
+    link.wait_ready()?;
+    link.begin(vec![
+        OscType::String(args.subject.clone()),
+        OscType::String(text.clone()),
+        OscType::String(enrolment.order.join(",")),
+        OscType::String(enrolment.counterbalance.clone()),
+    ])?;
+    let start = link.state.clone();
+    let joints: Vec<String> = if protocol.joints.is_empty() {
+        start
+            .iter()
+            .filter(|(_, a)| a.kind != "none")
+            .map(|(j, _)| j.clone())
+            .collect()
+    } else {
+        protocol.joints.clone()
+    };
+    if let Some(j) = joints.iter().find(|j| !start.contains_key(*j)) {
+        return Err(CmdError::Invalid(format!(
+            "joints: the daemon has no joint {j}; it has {}",
+            start.keys().cloned().collect::<Vec<_>>().join(", ")
+        )));
+    }
+    if joints.is_empty()
+        && protocol
+            .conditions
+            .iter()
+            .any(|c| Protocol::shaping(c) != Shaping::Still)
+    {
+        return Err(CmdError::Invalid(
+            "no joint of the daemon has a shaper to switch: name `joints` in the protocol and \
+             give them a shaper in the daemon's config"
+                .into(),
+        ));
+    }
+
+    let session = Session {
+        protocol: &protocol,
+        subject: &args.subject,
+        dir: &dir,
+    };
+    let mut given_now = 0;
+    for m in &protocol.measures {
+        if progress.measures.contains(&m.name) {
+            continue;
+        }
+        let value = match given.get(&m.name) {
+            Some(v) => v.clone(),
+            None => answers::measure(&m.name, &m.question)?,
+        };
+        session.keep(&link, Kind::Subject, 0, "", &m.name, &value)?;
+    }
+
+    for (i, condition) in blocks.iter().enumerate() {
+        let block = i as u32 + 1;
+        let missing: Vec<_> = progress.missing(&protocol, block).collect();
+        if missing.is_empty() {
+            continue;
+        }
+        let targets = targets(Protocol::shaping(condition), &joints, &start);
+        link.switch(&targets)?;
+        println!("block {block} of {}: {condition}", blocks.len());
+        play(&link, &session, block, condition, &protocol.steps)?;
+        let rest_until = Instant::now() + Duration::from_secs_f64(protocol.rest_s);
+        let context = format!("Ratings for block {block} ({condition}):");
+        let mut store = |item: &thirdarm_study::protocol::Item, value: i64| {
+            given_now += 1;
+            session.keep(
+                &link,
+                Kind::Rating,
+                block,
+                condition,
+                &item.name,
+                &value.to_string(),
+            )
+        };
+        answers.ratings(&context, &missing, &mut store)?;
+        std::thread::sleep(rest_until.saturating_duration_since(Instant::now()));
+    }
+    let moving = protocol.moving();
+    if moving.len() >= 2 && !progress.chose {
+        let c = answers.choice(&moving)?;
+        session.keep(&link, Kind::Choice, 0, "", "", &c)?;
+    }
+    if !progress.commented {
+        let c = answers.comment()?;
+        session.keep(&link, Kind::Comment, 0, "", "", &c)?;
+    }
+    // Back to the design the session began with.
+    link.switch(&targets(Shaping::Start, &joints, &start))?;
+    let log = link.sim_log().map(|p| p.display().to_string());
+    link.stop()?;
+    println!(
+        "subject {} done: {given_now} ratings given in this session, {} refused; answers in {}{}",
+        args.subject,
+        answers.refused(),
+        dir.ratings().display(),
+        log.map(|l| format!("; daemon log {l}")).unwrap_or_default()
+    );
+    Ok(())
+}
+
+/// What every answer needs to be kept.
+struct Session<'a> {
+    protocol: &'a Protocol,
+    subject: &'a str,
+    dir: &'a StudyDir,
+}
+
+impl Session<'_> {
+    /// Keep one answer: appended to the table (fsynced), then sent to the daemon's log.
+    fn keep(
+        &self,
+        link: &DaemonLink,
+        kind: Kind,
+        block: u32,
+        condition: &str,
+        item: &str,
+        value: &str,
+    ) -> anyhow::Result<()> {
+        self.dir.append(&Row {
+            subject: self.subject.into(),
+            kind,
+            block,
+            condition: condition.into(),
+            item: item.into(),
+            value: value.into(),
+            unix_time: unix_now(),
+        })?;
+        let s = |v: &str| OscType::String(v.into());
+        let (addr, args) = match kind {
+            Kind::Subject => ("/study/subject", vec![s(self.subject), s(item), s(value)]),
+            Kind::Rating => (
+                "/study/rating",
+                vec![
+                    s(self.subject),
+                    OscType::Int(block as i32),
+                    s(condition),
+                    s(item),
+                    OscType::Int(value.parse().unwrap_or(0)),
+                ],
+            ),
+            Kind::Choice => ("/study/choice", vec![s(self.subject), s(value)]),
+            Kind::Comment => ("/study/comment", vec![s(self.subject), s(value)]),
+        };
+        link.send(addr, args)?;
+        Ok(())
+    }
+}
+
+/// The state of each switched joint in a condition (`Still`: as they are; the arm does not
+/// move).
+fn targets(
+    shaping: Shaping,
+    joints: &[String],
+    start: &BTreeMap<String, Active>,
+) -> BTreeMap<String, Active> {
+    joints
+        .iter()
+        .filter_map(|j| {
+            let s = start.get(j)?.clone();
+            let t = match &shaping {
+                Shaping::Still => return None,
+                Shaping::Off => Active {
+                    enabled: false,
+                    ..s
+                },
+                Shaping::Start | Shaping::Fitted => Active { enabled: true, ..s },
+                Shaping::Type(kind) => Active {
+                    kind: kind.clone(),
+                    enabled: true,
+                    ..s
+                },
+            };
+            Some((j.clone(), t))
+        })
+        .collect()
+}
+
+/// One block: its boundaries labelled and logged, the script played (a stationary block holds
+/// still as long), the arm homed at its end.
+fn play(
+    link: &DaemonLink,
+    session: &Session<'_>,
+    block: u32,
+    condition: &str,
+    steps: &[Step],
+) -> anyhow::Result<()> {
+    let s = |v: &str| OscType::String(v.into());
+    let boundary = |phase: &str| {
+        link.send(
+            "/study/block",
+            vec![
+                s(session.subject),
+                OscType::Int(block as i32),
+                s(condition),
+                s(phase),
+            ],
+        )
+    };
+    link.send("/arm/condition", vec![s(condition)])?;
+    boundary("start")?;
+    let t0 = Instant::now();
+    if Protocol::shaping(condition) != Shaping::Still {
+        for step in steps {
+            let due = t0 + Duration::from_secs_f64(step.at);
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            match (&step.joint, step.angle, step.note) {
+                (Some(j), Some(angle), _) => {
+                    let mut args = vec![OscType::Float(angle as f32)];
+                    if let Some(v) = step.velocity {
+                        args.push(OscType::Float(v as f32));
+                    }
+                    link.send(&format!("/arm/{j}/angle"), args)?;
+                }
+                (_, _, Some(note)) => link.send(
+                    "/arm/note",
+                    vec![
+                        OscType::Int(note),
+                        OscType::Int(step.note_velocity.unwrap_or(100)),
+                    ],
+                )?,
+                _ => unreachable!("the protocol's check allows moves and notes only"),
+            }
+        }
+    }
+    let end = t0 + Duration::from_secs_f64(session.protocol.block_s);
+    std::thread::sleep(end.saturating_duration_since(Instant::now()));
+    boundary("end")?;
+    link.send("/arm/home", vec![])?;
+    Ok(())
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}

@@ -1,0 +1,334 @@
+//! `thirdarm study summary`: the study's statistics from its answers tables or the daemon's
+//! logs, as tables, JSON and SVG charts.
+//!
+//! Reading, the statistics and the output are separate steps, so that the physics of each
+//! condition (residual vibration, time penalty) can be computed from the logs beside the
+//! ratings: [`Answers::blocks`] holds each block's log and time window by condition.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use thirdarm_log::EventMsg;
+use thirdarm_study::summary::{summarise, Options, Summary};
+use thirdarm_study::table::{self, Kind, Row};
+
+use super::SummaryArgs;
+use crate::cli::{CmdError, CmdResult};
+use crate::plot::BarChart;
+
+/// One block's stretch of a daemon log: where the physics of its condition is to be measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct BlockWindow {
+    /// The log file.
+    pub log: PathBuf,
+    /// The subject.
+    pub subject: String,
+    /// The block, from 1.
+    pub block: i64,
+    /// Its condition.
+    pub condition: String,
+    /// Its start and end, s since the Unix epoch (`log_time` of its `study_block` events).
+    pub start: f64,
+    /// The end; NaN (null) when the log stops inside the block.
+    pub end: f64,
+}
+
+/// Everything read from the files given.
+struct Answers {
+    rows: Vec<Row>,
+    blocks: Vec<BlockWindow>,
+}
+
+/// The JSON document: the summary and the blocks of the logs.
+#[derive(Serialize)]
+struct Document<'a> {
+    #[serde(flatten)]
+    summary: &'a Summary,
+    blocks: &'a [BlockWindow],
+}
+
+/// Run `thirdarm study summary`.
+pub fn run(args: SummaryArgs) -> CmdResult {
+    let pair = args
+        .pair
+        .split_once(',')
+        .map(|(a, b)| (a.to_owned(), b.to_owned()))
+        .ok_or_else(|| CmdError::Invalid(format!("--pair {}: expected A,B", args.pair)))?;
+    let answers = read(&args.files)?;
+    if !answers.rows.iter().any(|r| r.kind == Kind::Rating) {
+        return Err(CmdError::Invalid("no ratings in the files given".into()));
+    }
+    let summary = summarise(
+        &answers.rows,
+        &Options {
+            pair,
+            bootstrap_seed: args.bootstrap,
+        },
+    );
+    if let Some(dir) = &args.svg {
+        charts(&summary, dir)?;
+    }
+    if args.json {
+        let doc = Document {
+            summary: &summary,
+            blocks: &answers.blocks,
+        };
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?
+        );
+    } else {
+        print_text(&summary);
+    }
+    Ok(())
+}
+
+/// The answers of every file; an answer found in several (a table and the log of the same
+/// session) counts once, the last one read.
+fn read(files: &[PathBuf]) -> Result<Answers, CmdError> {
+    let mut rows = Vec::new();
+    let mut blocks = Vec::new();
+    for f in files {
+        let shown = f.display();
+        if f.extension().is_some_and(|x| x == "mcap") {
+            let bytes = std::fs::read(f)
+                .map_err(|e| CmdError::Invalid(format!("cannot read {shown}: {e}")))?;
+            read_log(f, &bytes, &mut rows, &mut blocks)
+                .map_err(|e| CmdError::Invalid(format!("{shown}: {e}")))?;
+        } else {
+            let text = std::fs::read_to_string(f)
+                .map_err(|e| CmdError::Invalid(format!("cannot read {shown}: {e}")))?;
+            rows.extend(
+                table::parse(&text).map_err(|e| CmdError::Invalid(format!("{shown}: {e}")))?,
+            );
+        }
+    }
+    let mut seen = BTreeSet::new();
+    let mut unique: Vec<Row> = rows
+        .into_iter()
+        .rev()
+        .filter(|r| {
+            seen.insert((
+                r.subject.clone(),
+                r.kind,
+                r.block,
+                r.condition.clone(),
+                r.item.clone(),
+            ))
+        })
+        .collect();
+    unique.reverse();
+    Ok(Answers {
+        rows: unique,
+        blocks,
+    })
+}
+
+/// The study records of one log (a log cut short is read up to its last whole chunk).
+fn read_log(
+    path: &Path,
+    bytes: &[u8],
+    rows: &mut Vec<Row>,
+    blocks: &mut Vec<BlockWindow>,
+) -> Result<(), String> {
+    let stream = mcap::MessageStream::new(bytes).map_err(|e| format!("not an MCAP file: {e}"))?;
+    for m in stream {
+        let Ok(m) = m else { break };
+        if m.channel.topic != thirdarm_log::EVENTS_TOPIC {
+            continue;
+        }
+        let Ok(event) = serde_json::from_slice::<EventMsg>(&m.data) else {
+            continue;
+        };
+        let t = m.log_time as f64 * 1e-9;
+        let row =
+            |subject: String, kind, block: i64, condition: String, item: String, value: String| {
+                Row {
+                    subject,
+                    kind,
+                    block: block.max(0) as u32,
+                    condition,
+                    item,
+                    value,
+                    unix_time: t,
+                }
+            };
+        match event {
+            EventMsg::StudySubject {
+                subject,
+                measure,
+                value,
+            } => rows.push(row(
+                subject,
+                Kind::Subject,
+                0,
+                String::new(),
+                measure,
+                value,
+            )),
+            EventMsg::StudyRating {
+                subject,
+                block,
+                condition,
+                item,
+                value,
+            } => rows.push(row(
+                subject,
+                Kind::Rating,
+                block,
+                condition,
+                item,
+                value.to_string(),
+            )),
+            EventMsg::StudyChoice { subject, condition } => rows.push(row(
+                subject,
+                Kind::Choice,
+                0,
+                String::new(),
+                String::new(),
+                condition,
+            )),
+            EventMsg::StudyComment { subject, comment } => rows.push(row(
+                subject,
+                Kind::Comment,
+                0,
+                String::new(),
+                String::new(),
+                comment,
+            )),
+            EventMsg::StudyBlock {
+                subject,
+                block,
+                condition,
+                phase,
+            } => {
+                if phase == "start" {
+                    blocks.push(BlockWindow {
+                        log: path.to_owned(),
+                        subject,
+                        block,
+                        condition,
+                        start: t,
+                        end: f64::NAN,
+                    });
+                } else if let Some(w) = blocks.iter_mut().rev().find(|w| {
+                    w.subject == subject && w.block == block && w.log == path && w.end.is_nan()
+                }) {
+                    w.end = t;
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+fn print_text(s: &Summary) {
+    let ci = |lo: f64, hi: f64| {
+        if lo.is_nan() {
+            "-".to_string()
+        } else {
+            format!("[{lo:.2}, {hi:.2}]")
+        }
+    };
+    println!("{} subjects, {} ratings", s.subjects, s.ratings);
+    println!(
+        "\n{:<16} {:<16} {:>4} {:>6}  95 % t interval",
+        "condition", "item", "n", "mean"
+    );
+    for i in &s.items {
+        let t = &i.estimate.t;
+        println!(
+            "{:<16} {:<16} {:>4} {:>6.2}  {}",
+            i.condition,
+            i.item,
+            t.n,
+            t.mean,
+            ci(t.lo, t.hi)
+        );
+    }
+    println!("\ncomfort score (mean over subjects of each subject's mean rating)");
+    for c in &s.comfort {
+        let t = &c.estimate.t;
+        let boot = c
+            .estimate
+            .bootstrap
+            .map(|(lo, hi)| format!("  bootstrap {}", ci(lo, hi)))
+            .unwrap_or_default();
+        println!(
+            "{:<16} n {:>3}  {:.2}  {}{boot}",
+            c.condition,
+            t.n,
+            t.mean,
+            ci(t.lo, t.hi)
+        );
+    }
+    if !s.preference.is_empty() {
+        println!("\npreferred (forced choice), with the 95 % Wilson interval");
+        for p in &s.preference {
+            let sh = &p.share;
+            println!(
+                "{:<16} {} of {} = {:.0} %  [{:.0} %, {:.0} %]",
+                p.condition,
+                sh.k,
+                sh.n,
+                sh.share * 100.0,
+                sh.lo * 100.0,
+                sh.hi * 100.0
+            );
+        }
+    }
+    if let Some(p) = &s.paired {
+        println!(
+            "\n{} vs {} comfort: {:+.1} % over {} subjects",
+            p.a,
+            p.b,
+            p.change_percent,
+            p.subjects.len()
+        );
+        match &p.wilcoxon {
+            Some(w) => println!(
+                "Wilcoxon signed-rank: W = {} (W+ {}, W- {}), n = {} non-zero, p = {:.4} ({:?}), \
+                 rank-biserial r = {:.2}",
+                w.statistic, w.w_plus, w.w_minus, w.n, w.p, w.method, w.rank_biserial
+            ),
+            None => println!("Wilcoxon signed-rank: every difference is zero"),
+        }
+    }
+    for c in &s.correlations {
+        println!(
+            "Spearman {} vs comfort in {}: rho = {:.2} (n = {})",
+            c.measure, c.condition, c.rho, c.n
+        );
+    }
+}
+
+/// comfort.svg (the seed paper's bar chart of comfort per condition) and preference.svg.
+fn charts(s: &Summary, dir: &Path) -> CmdResult {
+    std::fs::create_dir_all(dir)?;
+    let mut comfort = BarChart::new(
+        "Comfort per condition (95 % t interval)",
+        "comfort (mean rating)",
+    );
+    for c in &s.comfort {
+        let t = &c.estimate.t;
+        comfort = comfort.bar(&c.condition, t.mean, t.lo, t.hi);
+    }
+    comfort
+        .write_svg(dir.join("comfort.svg"))
+        .map_err(anyhow::Error::from)?;
+    if !s.preference.is_empty() {
+        let mut pref = BarChart::new(
+            "Preferred condition (95 % Wilson interval)",
+            "share of subjects",
+        )
+        .y_range(0.0..1.0);
+        for p in &s.preference {
+            pref = pref.bar(&p.condition, p.share.share, p.share.lo, p.share.hi);
+        }
+        pref.write_svg(dir.join("preference.svg"))
+            .map_err(anyhow::Error::from)?;
+    }
+    Ok(())
+}
