@@ -79,6 +79,9 @@ pub struct RunArgs {
     /// Where this runner receives the tablet's /study/rating, /study/choice, /study/comment.
     #[arg(long, value_name = "ADDR", requires = "tablet")]
     tablet_listen: Option<SocketAddr>,
+    /// Enrol the subject (if new) and print the session's blocks, without running it.
+    #[arg(long)]
+    plan: bool,
     /// A subject measure given on the command line (repeatable): NAME=VALUE; the measures not
     /// given are asked in the terminal.
     #[arg(long, value_name = "NAME=VALUE")]

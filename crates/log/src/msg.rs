@@ -835,7 +835,7 @@ mod tests {
             .as_array()
             .unwrap()
             .len();
-        assert_eq!(alts, 7, "one alternative per event kind");
+        assert_eq!(alts, 13, "one alternative per event kind");
     }
 
     #[test]

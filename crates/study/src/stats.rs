@@ -480,8 +480,8 @@ mod tests {
 
     #[test]
     fn wilcoxon_above_the_exact_limit_is_the_normal_approximation() {
-        let x: Vec<f64> = (0..30).map(|i| f64::from(i % 5) + 1.0).collect();
-        let y: Vec<f64> = (0..30).map(|i| f64::from((i * 7 + 3) % 5) + 1.0).collect();
+        let x: Vec<f64> = (0..40).map(|i| f64::from(i % 5) + 1.0).collect();
+        let y: Vec<f64> = (0..40).map(|i| f64::from((i * 7 + 3) % 5) + 1.0).collect();
         let w = wilcoxon(&x, &y).unwrap();
         assert!(w.n > EXACT_MAX);
         assert_eq!(w.method, PMethod::Normal);

@@ -27,17 +27,17 @@ pub enum Answers {
 }
 
 impl Answers {
-    /// Ask `items` (of one block) until each is answered; `store(item, value)` keeps each
-    /// answer before it is acknowledged.
+    /// Ask `items` of `subject`'s `block` (of `condition`) until each is answered;
+    /// `store(item, value)` keeps each answer before it is acknowledged.
     pub fn ratings(
         &mut self,
-        context: &str,
+        (subject, block, condition): (&str, u32, &str),
         items: &[&Item],
         store: &mut dyn FnMut(&Item, i64) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
         match self {
             Answers::Terminal => {
-                println!("{context}");
+                println!("Ratings for block {block} ({condition}):");
                 for item in items {
                     let prompt = format!(
                         "{} ({}-{}): {} ",
@@ -48,7 +48,17 @@ impl Answers {
                 }
                 Ok(())
             }
-            Answers::Tablet(t) => t.ratings(items, store),
+            Answers::Tablet(t) => {
+                t.send(
+                    "/study/ask/block",
+                    vec![
+                        OscType::String(subject.into()),
+                        OscType::Int(block as i32),
+                        OscType::String(condition.into()),
+                    ],
+                )?;
+                t.ratings(items, store)
+            }
         }
     }
 

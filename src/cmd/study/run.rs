@@ -89,6 +89,9 @@ pub fn run(args: RunArgs) -> CmdResult {
         }
     );
 
+    if args.plan {
+        return Ok(());
+    }
     let mut answers = match (args.tablet, args.tablet_listen) {
         (Some(tablet), Some(listen)) => Answers::Tablet(Tablet::bind(listen, tablet)?),
         _ => Answers::Terminal,
@@ -162,7 +165,6 @@ pub fn run(args: RunArgs) -> CmdResult {
         println!("block {block} of {}: {condition}", blocks.len());
         play(&link, &session, block, condition, &protocol.steps)?;
         let rest_until = Instant::now() + Duration::from_secs_f64(protocol.rest_s);
-        let context = format!("Ratings for block {block} ({condition}):");
         let mut store = |item: &thirdarm_study::protocol::Item, value: i64| {
             given_now += 1;
             session.keep(
@@ -174,7 +176,7 @@ pub fn run(args: RunArgs) -> CmdResult {
                 &value.to_string(),
             )
         };
-        answers.ratings(&context, &missing, &mut store)?;
+        answers.ratings((&args.subject, block, condition), &missing, &mut store)?;
         std::thread::sleep(rest_until.saturating_duration_since(Instant::now()));
     }
     let moving = protocol.moving();
