@@ -1,11 +1,11 @@
 //! `thirdarm study`: the seed paper's user study as one command (docs/design.md, *User study*).
 //!
-//! - `study run PROTOCOL --subject ID` ([`run`]) drives a running daemon (or one it starts on the
+//! - `study run PROTOCOL --subject ID` ([`mod@run`]) drives a running daemon (or one it starts on the
 //!   simulated arm) through a subject's session: the counterbalanced order of conditions, each
 //!   switched over OSC and confirmed by the daemon before its block, the block script, and the
 //!   ratings after each block from the terminal or a tablet, written to the study directory's
 //!   CSV and the daemon's log as they arrive.
-//! - `study summary LOG_OR_CSV...` ([`summary`]) computes the study's statistics from those
+//! - `study summary LOG_OR_CSV...` ([`mod@summary`]) computes the study's statistics from those
 //!   answers with `thirdarm_study`.
 //!
 //! The pieces: [`daemon`] is the OSC link to the daemon, [`answers`] where the answers come
