@@ -749,3 +749,86 @@ question = "Biceps (cm)?"
         vec![("biceps_cm", "31"), ("comfort", "4"), ("", "fine")]
     );
 }
+
+#[test]
+fn the_calibration_fits_the_simulated_mount_and_shaped_fitted_runs_its_shaper() {
+    let _one = common::process::one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let text = r#"
+name = "fitted"
+counterbalance = "latin"
+conditions = ["unshaped", "shaped-fitted"]
+joints = ["shoulder"]
+block_s = 1.5
+[[step]]
+at = 0.1
+joint = "shoulder"
+angle = 1.0
+[[item]]
+name = "comfort"
+question = "How comfortable?"
+[calibration]
+joint = "shoulder"
+amplitude = 0.5
+moves = 2
+hold_s = 1.5
+"#;
+    let protocol = write_protocol(tmp.path(), text);
+    let dir = tmp.path().join("study");
+    let mut child = Command::new(BIN)
+        .args(["study", "run"])
+        .arg(&protocol)
+        .args([
+            "--subject",
+            "c1",
+            "--sim",
+            "--replies",
+            "127.0.0.1:0",
+            "--dir",
+        ])
+        .arg(&dir)
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(b"4\n3\nunshaped\n\n")
+        .unwrap();
+    ok(child.wait_with_output().unwrap());
+    let r = rows(&dir);
+    let kept = |k: &str| r.iter().find(|r| r.item == k).unwrap().value.clone();
+    // The simulated mount is the built-in config's sim.mount_wn 9.62 rad/s, mount_zeta 0.094.
+    let wn: f64 = kept("fitted_wn").parse().unwrap();
+    let zeta: f64 = kept("fitted_zeta").parse().unwrap();
+    assert!((wn - 9.62).abs() < 0.02 * 9.62, "wn {wn}");
+    assert!((zeta - 0.094).abs() < 0.1 * 0.094, "zeta {zeta}");
+    // The shaped-fitted block ran with that design on the shoulder: the daemon logged the change.
+    let events = {
+        let logs: Vec<PathBuf> = std::fs::read_dir(dir.join("logs"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        let [log] = &logs[..] else { panic!("{logs:?}") };
+        common::events(&common::read_mcap(log)).to_vec()
+    };
+    let block_start = events
+        .iter()
+        .find(|e| e.value["kind"] == "study_block" && e.value["condition"] == "shaped-fitted")
+        .unwrap()
+        .log_time;
+    let change = events
+        .iter()
+        .filter(|e| e.value["kind"] == "shaper_change" && e.log_time < block_start)
+        .last()
+        .unwrap();
+    assert_eq!(change.value["shaper"], kept("fitted_shaper").as_str());
+    assert_eq!(change.value["enabled"], true);
+    let logged_wn = change.value["wn"].as_f64().unwrap();
+    assert!((logged_wn - wn).abs() < 1e-5 * wn, "{logged_wn} vs {wn}");
+}

@@ -79,6 +79,10 @@ pub struct RunArgs {
     /// Where this runner receives the tablet's /study/rating, /study/choice, /study/comment.
     #[arg(long, value_name = "ADDR", requires = "tablet")]
     tablet_listen: Option<SocketAddr>,
+    /// The running daemon's log file (its running line names it): the calibration block fits
+    /// it. With --sim the runner knows it.
+    #[arg(long, value_name = "FILE")]
+    daemon_log: Option<PathBuf>,
     /// Enrol the subject (if new) and print the session's blocks, without running it.
     #[arg(long)]
     plan: bool,

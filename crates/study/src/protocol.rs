@@ -24,7 +24,7 @@ pub enum Shaping {
     Start,
     /// A shaper type (`zv`, `ei`, ...) at the starting design's wn and zeta, switched on.
     Type(String),
-    /// The calibration's fitted wn and zeta with the starting type, switched on.
+    /// The shaper recommended for the calibration's fitted model, switched on.
     Fitted,
 }
 
@@ -90,12 +90,17 @@ pub struct Measure {
     pub question: String,
 }
 
-/// The optional calibration block: identification moves at the rest pose, then `ident fit`.
+/// The optional calibration block: identification moves at the rest pose, unshaped, then the
+/// wearer's model fitted from the daemon's log as `thirdarm ident fit` does; `shaped-fitted` runs
+/// the shaper recommended for it.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Calibration {
     /// The joint to identify (the one on the mount).
     pub joint: String,
+    /// The joint's rest pose, rad (its `rest` in the daemon's config).
+    #[serde(default)]
+    pub rest: f64,
     /// How far each step moves from the rest pose, rad.
     #[serde(default = "calibration_amplitude")]
     pub amplitude: f64,
@@ -152,7 +157,7 @@ pub struct Protocol {
     /// The subject data asked at the start.
     #[serde(rename = "measure", default)]
     pub measures: Vec<Measure>,
-    /// The calibration block, needed by `shaped-fitted`.
+    /// The calibration block, run first when a condition is `shaped-fitted`.
     pub calibration: Option<Calibration>,
 }
 
@@ -184,6 +189,20 @@ impl Protocol {
             return Err(format!(
                 "conditions: {SHAPED_FITTED} needs a [calibration] block to fit the wearer's model"
             ));
+        }
+        if let Some(c) = &self.calibration {
+            if !(c.amplitude.is_finite() && c.amplitude != 0.0 && c.rest.is_finite()) {
+                return Err(format!(
+                    "[calibration]: amplitude = {} must be a non-zero angle and rest = {} finite",
+                    c.amplitude, c.rest
+                ));
+            }
+            if c.moves == 0 || !(c.hold_s.is_finite() && c.hold_s > 0.0) {
+                return Err(format!(
+                    "[calibration]: moves = {} must be at least 1 and hold_s = {} positive",
+                    c.moves, c.hold_s
+                ));
+            }
         }
         if !(self.block_s.is_finite() && self.block_s > 0.0) {
             return Err(format!("block_s = {} must be positive", self.block_s));

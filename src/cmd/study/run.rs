@@ -1,10 +1,15 @@
 //! `thirdarm study run`: one subject's session, from enrolment to the last comment, resumable.
 
 use std::collections::BTreeMap;
+use std::path::Path;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use anyhow::{bail, Context};
+use ident::estimate::Method;
+use ident::identify;
+use ident::read::{read_log, JointFilter};
 use rosc::OscType;
-use thirdarm_study::protocol::{Protocol, Shaping, Step};
+use thirdarm_study::protocol::{Calibration, Protocol, Shaping, Step};
 use thirdarm_study::table::{Kind, Progress, Row};
 
 use super::answers::{self, Answers, Tablet};
@@ -28,17 +33,6 @@ pub fn run(args: RunArgs) -> CmdResult {
         return Err(CmdError::Invalid(format!(
             "--subject \"{}\": use letters, digits, '-' and '_' only",
             args.subject
-        )));
-    }
-    if let Some(c) = protocol
-        .conditions
-        .iter()
-        .find(|c| Protocol::shaping(c) == Shaping::Fitted)
-    {
-        return Err(CmdError::Invalid(format!(
-            "{}: condition {c}: the calibration block is not available yet; use shaped or a \
-             shaper type",
-            args.protocol.display()
         )));
     }
     let mut given = BTreeMap::new();
@@ -154,13 +148,39 @@ pub fn run(args: RunArgs) -> CmdResult {
         session.keep(&link, Kind::Subject, 0, "", &m.name, &value)?;
     }
 
+    let fitted = match &protocol.calibration {
+        Some(cal)
+            if blocks
+                .iter()
+                .any(|c| Protocol::shaping(c) == Shaping::Fitted) =>
+        {
+            let log = args
+                .daemon_log
+                .as_deref()
+                .or(link.sim_log())
+                .map(Path::to_owned);
+            Some(fitted_model(
+                &mut link,
+                &session,
+                cal,
+                log.as_deref(),
+                &start,
+            )?)
+        }
+        _ => None,
+    };
     for (i, condition) in blocks.iter().enumerate() {
         let block = i as u32 + 1;
         let missing: Vec<_> = progress.missing(&protocol, block).collect();
         if missing.is_empty() {
             continue;
         }
-        let targets = targets(Protocol::shaping(condition), &joints, &start);
+        let targets = targets(
+            Protocol::shaping(condition),
+            &joints,
+            &start,
+            fitted.as_ref(),
+        );
         link.switch(&targets)?;
         println!("block {block} of {}: {condition}", blocks.len());
         play(&link, &session, block, condition, &protocol.steps)?;
@@ -189,7 +209,7 @@ pub fn run(args: RunArgs) -> CmdResult {
         session.keep(&link, Kind::Comment, 0, "", "", &c)?;
     }
     // Back to the design the session began with.
-    link.switch(&targets(Shaping::Start, &joints, &start))?;
+    link.switch(&targets(Shaping::Start, &joints, &start, None))?;
     let log = link.sim_log().map(|p| p.display().to_string());
     link.stop()?;
     println!(
@@ -251,11 +271,12 @@ impl Session<'_> {
 }
 
 /// The state of each switched joint in a condition (`Still`: as they are; the arm does not
-/// move).
+/// move). `fitted` is the calibration's shaper, for `Fitted`.
 fn targets(
     shaping: Shaping,
     joints: &[String],
     start: &BTreeMap<String, Active>,
+    fitted: Option<&Active>,
 ) -> BTreeMap<String, Active> {
     joints
         .iter()
@@ -267,7 +288,8 @@ fn targets(
                     enabled: false,
                     ..s
                 },
-                Shaping::Start | Shaping::Fitted => Active { enabled: true, ..s },
+                Shaping::Start => Active { enabled: true, ..s },
+                Shaping::Fitted => fitted.expect("calibrated before the blocks").clone(),
                 Shaping::Type(kind) => Active {
                     kind: kind.clone(),
                     enabled: true,
@@ -332,6 +354,122 @@ fn play(
     link.send("/arm/home", vec![])?;
     Ok(())
 }
+
+/// The names under which the calibration's result is kept with the subject data (so a resumed
+/// session does not calibrate again, and the summary correlates comfort with the fitted model).
+const FITTED: [&str; 3] = ["fitted_shaper", "fitted_wn", "fitted_zeta"];
+
+/// The wearer's shaper for `shaped-fitted`: as kept from an earlier run of the session, or from
+/// the calibration block run now and the daemon's `log` fitted as `thirdarm ident fit` does.
+fn fitted_model(
+    link: &mut DaemonLink,
+    session: &Session<'_>,
+    cal: &Calibration,
+    log: Option<&Path>,
+    start: &BTreeMap<String, Active>,
+) -> anyhow::Result<Active> {
+    let kept: BTreeMap<String, String> = session
+        .dir
+        .rows()?
+        .into_iter()
+        .filter(|r| r.subject == session.subject && r.kind == Kind::Subject)
+        .map(|r| (r.item, r.value))
+        .collect();
+    if let [Some(kind), Some(wn), Some(zeta)] = FITTED.map(|k| kept.get(k)) {
+        return Ok(Active {
+            kind: kind.clone(),
+            wn: wn.parse()?,
+            zeta: zeta.parse()?,
+            enabled: true,
+        });
+    }
+    let Some(log) = log else {
+        bail!(
+            "the calibration fits the daemon's log: give its file with --daemon-log (its running \
+             line names it)"
+        );
+    };
+    let Some(now) = start.get(&cal.joint) else {
+        bail!(
+            "[calibration] joint {}: the daemon has no such joint",
+            cal.joint
+        );
+    };
+    let mut off = BTreeMap::new();
+    off.insert(
+        cal.joint.clone(),
+        Active {
+            enabled: false,
+            ..now.clone()
+        },
+    );
+    link.switch(&off)?;
+    println!(
+        "calibration: {} steps of {} rad on {}",
+        cal.moves, cal.amplitude, cal.joint
+    );
+    let boundary = |phase: &str| {
+        link.send(
+            "/study/block",
+            vec![
+                OscType::String(session.subject.into()),
+                OscType::Int(0),
+                OscType::String("calibration".into()),
+                OscType::String(phase.into()),
+            ],
+        )
+    };
+    link.send(
+        "/arm/condition",
+        vec![OscType::String("calibration".into())],
+    )?;
+    boundary("start")?;
+    let addr = format!("/arm/{}/angle", cal.joint);
+    let hold = Duration::from_secs_f64(cal.hold_s);
+    for _ in 0..cal.moves {
+        for angle in [cal.rest + cal.amplitude, cal.rest] {
+            link.send(&addr, vec![OscType::Float(angle as f32)])?;
+            std::thread::sleep(hold);
+        }
+    }
+    boundary("end")?;
+    // The logger writes at least every log.flush_ms (500 ms by default).
+    std::thread::sleep(LOG_FLUSH_WAIT);
+    let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
+    let shown = log.display().to_string();
+    let rec = read_log(
+        &shown,
+        &bytes,
+        JointFilter::Only(&cal.joint),
+        &mut |_, _| {},
+    )?;
+    let id = identify(&rec, Some(&cal.joint), Method::default())?;
+    let Some(r) = id.recommendation else {
+        bail!(
+            "calibration: no shaper could be designed for the fitted model (wn {} rad/s, zeta {})",
+            id.wn,
+            id.zeta
+        );
+    };
+    println!(
+        "calibration: wn {:.3} rad/s, zeta {:.4}: {} recommended",
+        id.wn, id.zeta, r.shaper
+    );
+    let values = [r.shaper.to_string(), r.wn.to_string(), r.zeta.to_string()];
+    for (k, v) in FITTED.iter().zip(&values) {
+        session.keep(link, Kind::Subject, 0, "", k, v)?;
+    }
+    Ok(Active {
+        kind: r.shaper.to_owned(),
+        wn: r.wn as f32,
+        zeta: r.zeta as f32,
+        enabled: true,
+    })
+}
+
+/// How long after the calibration's last move its log is read: past the logger's flush period
+/// (`log.flush_ms`, 500 ms by default).
+const LOG_FLUSH_WAIT: Duration = Duration::from_millis(1500);
 
 fn unix_now() -> f64 {
     SystemTime::now()
