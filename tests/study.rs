@@ -832,3 +832,93 @@ hold_s = 1.5
     let logged_wn = change.value["wn"].as_f64().unwrap();
     assert!((logged_wn - wn).abs() < 1e-5 * wn, "{logged_wn} vs {wn}");
 }
+
+/// The `sh` blocks' command lines of docs/study.md, in order.
+fn walkthrough() -> Vec<String> {
+    let doc = include_str!("../docs/study.md");
+    let mut out = Vec::new();
+    let mut in_sh = false;
+    for line in doc.lines() {
+        match line.trim() {
+            "```sh" => in_sh = true,
+            "```" => in_sh = false,
+            l if in_sh && !l.is_empty() => out.push(l.to_owned()),
+            _ => {}
+        }
+    }
+    out
+}
+
+/// `arg` with a `*` in its file name expanded against `cwd`, like a shell (sorted).
+fn glob(cwd: &Path, arg: &str) -> Vec<String> {
+    let Some((dir, pattern)) = arg.rsplit_once('/').filter(|(_, p)| p.contains('*')) else {
+        return vec![arg.to_owned()];
+    };
+    let (pre, post) = pattern.split_once('*').unwrap();
+    let mut names: Vec<String> = std::fs::read_dir(cwd.join(dir))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(pre) && n.ends_with(post))
+        .map(|n| format!("{dir}/{n}"))
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn the_walkthrough_runs_as_written() {
+    let _one = common::process::one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let examples = tmp.path().join("examples/study");
+    std::fs::create_dir_all(&examples).unwrap();
+    for f in ["protocol.toml", "rehearsal.toml"] {
+        let from = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/study")
+            .join(f);
+        std::fs::copy(from, examples.join(f)).unwrap();
+        // The samples are valid protocols.
+        thirdarm_study::protocol::Protocol::parse(
+            &std::fs::read_to_string(examples.join(f)).unwrap(),
+        )
+        .unwrap_or_else(|e| panic!("{f}: {e}"));
+    }
+    let commands = walkthrough();
+    assert_eq!(commands.len(), 6, "{commands:#?}");
+    // The rehearsal's three blocks, three items each, then the choice and the comment.
+    let answers = format!("{}shaped\nless recoil\n", "4\n".repeat(9));
+    for c in &commands {
+        let words: Vec<&str> = c.split_whitespace().collect();
+        assert_eq!(words[0], "thirdarm", "{c}");
+        let args: Vec<String> = words[1..]
+            .iter()
+            .flat_map(|a| glob(tmp.path(), a))
+            .collect();
+        let mut child = Command::new(BIN)
+            .args(&args)
+            .current_dir(tmp.path())
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let _ = child.stdin.take().unwrap().write_all(answers.as_bytes());
+        let out = child.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{c}: {}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let r = rows(&tmp.path().join("study"));
+    assert_eq!(
+        r.iter()
+            .filter(|r| r.kind == thirdarm_study::table::Kind::Rating)
+            .count(),
+        9
+    );
+    for f in ["comfort.svg", "preference.svg"] {
+        assert!(tmp.path().join("study/figures").join(f).exists(), "{f}");
+    }
+}

@@ -69,9 +69,10 @@ pub struct RunArgs {
     /// The running daemon's OSC address (its osc.listen); its osc.reply must be --replies.
     #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:7400")]
     daemon: SocketAddr,
-    /// Where this runner receives the daemon's replies (the daemon's osc.reply or --reply).
-    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:7401")]
-    replies: SocketAddr,
+    /// Where this runner receives the daemon's replies (the daemon's osc.reply or --reply;
+    /// default 127.0.0.1:7401, the daemon's default; with --sim any free port).
+    #[arg(long, value_name = "ADDR")]
+    replies: Option<SocketAddr>,
     /// The tablet's OSC address: ratings, choice and comment are asked there (/study/ask...)
     /// instead of in the terminal, and each answer acknowledged or refused there.
     #[arg(long, value_name = "ADDR", requires = "tablet_listen")]

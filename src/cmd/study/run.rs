@@ -1,6 +1,7 @@
 //! `thirdarm study run`: one subject's session, from enrolment to the last comment, resumable.
 
 use std::collections::BTreeMap;
+use std::net::SocketAddr;
 use std::path::Path;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -91,9 +92,11 @@ pub fn run(args: RunArgs) -> CmdResult {
         _ => Answers::Terminal,
     };
     let mut link = if args.sim {
-        DaemonLink::start_sim(args.replies, &dir.path().join("logs"))?
+        let any = SocketAddr::from(([127, 0, 0, 1], 0));
+        DaemonLink::start_sim(args.replies.unwrap_or(any), &dir.path().join("logs"))?
     } else {
-        DaemonLink::connect(args.daemon, args.replies)?
+        let default = SocketAddr::from(([127, 0, 0, 1], 7401));
+        DaemonLink::connect(args.daemon, args.replies.unwrap_or(default))?
     };
     link.wait_ready()?;
     link.begin(vec![
