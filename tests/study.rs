@@ -824,8 +824,8 @@ hold_s = 1.5
         .log_time;
     let change = events
         .iter()
-        .filter(|e| e.value["kind"] == "shaper_change" && e.log_time < block_start)
-        .last()
+        .rev()
+        .find(|e| e.value["kind"] == "shaper_change" && e.log_time < block_start)
         .unwrap();
     assert_eq!(change.value["shaper"], kept("fitted_shaper").as_str());
     assert_eq!(change.value["enabled"], true);
