@@ -581,7 +581,18 @@ mod tests {
         }
         // Three bars; two intervals of three strokes each (the bar without one has none).
         assert_eq!(svg.matches("<rect").count() - 1, 3, "{svg}");
-        assert_eq!(svg.matches("<polyline").count(), 6, "{svg}");
+        // The error bars' strokes are 2 px wide; the axes' 1 px.
+        let strokes = svg
+            .split("<polyline")
+            .skip(1)
+            .filter(|el| {
+                el.split("/>")
+                    .next()
+                    .unwrap()
+                    .contains("stroke-width=\"2\"")
+            })
+            .count();
+        assert_eq!(strokes, 6, "{svg}");
         let nan = BarChart::new("n", "y")
             .bar("a", f64::NAN, 0.0, 1.0)
             .to_svg_string();

@@ -203,14 +203,15 @@ pub fn summarise(rows: &[Row], opts: &Options) -> Summary {
         ratings: rows.iter().filter(|r| r.kind == Kind::Rating).count(),
         items: item_summaries,
         comfort: comfort_summaries,
-        preference: preference(rows, &subjects),
+        preference: preference(rows, &subjects, &conditions),
         paired: paired(&comfort, &subjects, &opts.pair),
         correlations: correlations(rows, &comfort, &conditions, &subjects),
     }
 }
 
-/// Each subject's last choice counts once.
-fn preference(rows: &[Row], subjects: &[&str]) -> Vec<Preference> {
+/// Each subject's last choice counts once; every rated condition but `stationary` is listed,
+/// chosen or not.
+fn preference(rows: &[Row], subjects: &[&str], conditions: &[&str]) -> Vec<Preference> {
     let chosen: Vec<&str> = subjects
         .iter()
         .filter_map(|s| {
@@ -220,7 +221,14 @@ fn preference(rows: &[Row], subjects: &[&str]) -> Vec<Preference> {
                 .map(|r| r.value.as_str())
         })
         .collect();
-    let mut names: Vec<&str> = Vec::new();
+    if chosen.is_empty() {
+        return Vec::new();
+    }
+    let mut names: Vec<&str> = conditions
+        .iter()
+        .copied()
+        .filter(|c| *c != crate::protocol::STATIONARY)
+        .collect();
     for c in &chosen {
         if !names.contains(c) {
             names.push(c);
@@ -336,6 +344,23 @@ mod tests {
     }
 
     #[test]
+    fn a_condition_nobody_chose_has_a_share_of_zero() {
+        let mut rows = vec![
+            rating("a", 1, "stationary", "comfort", 4),
+            rating("a", 2, "unshaped", "comfort", 3),
+            rating("a", 3, "shaped", "comfort", 5),
+        ];
+        rows.push(other("a", Kind::Choice, "", "shaped"));
+        let sum = summarise(&rows, &Options::default());
+        let pref: Vec<(&str, usize, usize)> = sum
+            .preference
+            .iter()
+            .map(|p| (p.condition.as_str(), p.share.k, p.share.n))
+            .collect();
+        assert_eq!(pref, vec![("unshaped", 0, 1), ("shaped", 1, 1)]);
+    }
+
+    #[test]
     fn a_small_study_summarises_to_its_hand_computed_values() {
         let mut rows = Vec::new();
         // Three subjects; comfort and weight in two conditions.
@@ -372,12 +397,13 @@ mod tests {
         // Differences 1.5, 1, 2: all positive, W+ = 6, exact p = 2/8.
         let w = p.wilcoxon.unwrap();
         assert_eq!((w.w_plus, w.statistic, w.p), (6.0, 0.0, 0.25));
-        // Two of three chose shaped.
-        assert_eq!(sum.preference[0].condition, "shaped");
-        assert_eq!(
-            (sum.preference[0].share.k, sum.preference[0].share.n),
-            (2, 3)
-        );
+        // Two of three chose shaped, one unshaped.
+        let pref: Vec<(&str, usize, usize)> = sum
+            .preference
+            .iter()
+            .map(|p| (p.condition.as_str(), p.share.k, p.share.n))
+            .collect();
+        assert_eq!(pref, vec![("shaped", 2, 3), ("unshaped", 1, 3)]);
         // Biceps 30, 34, 28 against shaped comfort 4.5, 4, 4: ranks (2, 3, 1) and (3, 1.5, 1.5),
         // deviations (0, 1, -1) and (1, -0.5, -0.5): no correlation. Against unshaped comfort
         // 3, 3, 2: ranks (2.5, 2.5, 1), deviations (0.5, 0.5, -1): rho = 1.5 / sqrt(2 * 1.5).

@@ -194,7 +194,7 @@ impl Progress {
                     p.measures.insert(r.item.clone());
                 }
                 Kind::Rating => {
-                    let planned = blocks.get(r.block as usize - 1).filter(|_| r.block > 0);
+                    let planned = r.block.checked_sub(1).and_then(|b| blocks.get(b as usize));
                     if planned != Some(&r.condition) {
                         return Err(format!(
                             "subject {subject}: block {} was rated as \"{}\", but the session's block {} is {}",
@@ -298,5 +298,8 @@ question = "q"
         assert!(Progress::of(&rows, "s2", &blocks).unwrap().rated.is_empty());
         let e = Progress::of(&rows, "s1", &["stationary".into()]).unwrap_err();
         assert!(e.contains("block 1 was rated as \"shaped\""), "{e}");
+        let zero = [row(Kind::Rating, 0, "shaped", "comfort", "4")];
+        let e = Progress::of(&zero, "s1", &blocks).unwrap_err();
+        assert!(e.contains("block 0 is not in the session"), "{e}");
     }
 }
