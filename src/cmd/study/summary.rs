@@ -59,6 +59,8 @@ pub fn run(args: SummaryArgs) -> CmdResult {
     if !answers.rows.iter().any(|r| r.kind == Kind::Rating) {
         return Err(CmdError::Invalid("no ratings in the files given".into()));
     }
+    // The ratings' statistics; the physics of each condition is measured, separately, over
+    // `answers.blocks` (each block's log and window by condition).
     let summary = summarise(
         &answers.rows,
         &Options {
