@@ -620,6 +620,21 @@ fn the_same_seed_gives_the_same_random_order() {
     assert!(oa.iter().all(|(_, cb, _)| cb == "random 7"));
     let distinct: std::collections::BTreeSet<_> = oa.iter().map(|o| o.2.clone()).collect();
     assert!(distinct.len() > 1, "six subjects, one order: {oa:?}");
+    // A condition that is no shaper type is refused before anything runs.
+    let bad = write_protocol(
+        &tmp.path().join("a"),
+        &text.replace("\"shaped\"]", "\"zvv\"]"),
+    );
+    let out = Command::new(BIN)
+        .args(["study", "run"])
+        .arg(&bad)
+        .args(["--subject", "p9", "--plan", "--dir"])
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("condition \"zvv\" is neither"), "{err}");
     // Planning again keeps the enrolment.
     assert_eq!(plan(&a, "p1"), plan(&b, "p1"));
     assert_eq!(orders(&a).len(), 6);

@@ -36,6 +36,19 @@ pub fn run(args: RunArgs) -> CmdResult {
             args.subject
         )));
     }
+    for c in &protocol.conditions {
+        if let Shaping::Type(kind) = Protocol::shaping(c) {
+            let named = kind.parse::<shaper::ShaperType>().map(|k| k.name());
+            if named != Ok(kind.as_str()) {
+                return Err(CmdError::Invalid(format!(
+                    "{}: condition \"{c}\" is neither stationary, unshaped, shaped, \
+                     shaped-fitted nor a shaper type ({})",
+                    args.protocol.display(),
+                    shaper::ShaperType::NAMES
+                )));
+            }
+        }
+    }
     let mut given = BTreeMap::new();
     for m in &args.measure {
         let Some((name, value)) = m.split_once('=') else {
