@@ -250,16 +250,21 @@ fn orders(dir: &Path) -> Vec<(String, String, Vec<String>)> {
         .collect()
 }
 
-/// The study_* events of every log in `dir/logs`.
-fn logged(dir: &Path) -> Vec<Value> {
-    let mut out = Vec::new();
+/// The daemon's logs in `dir/logs`, in the order they were written (by their names' stamps).
+fn logs(dir: &Path) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("logs"))
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
         .collect();
     files.sort();
-    for f in files {
+    files
+}
+
+/// The study_* events of every log in `dir/logs`.
+fn logged(dir: &Path) -> Vec<Value> {
+    let mut out = Vec::new();
+    for f in logs(dir) {
         let log = common::read_mcap(&f);
         out.extend(
             common::events(&log)
@@ -529,14 +534,7 @@ fn a_six_subject_study_runs_unattended_and_summarises_like_scipy() {
         v.as_object_mut().unwrap().remove("blocks");
         v
     };
-    let mut logs: Vec<PathBuf> = std::fs::read_dir(dir.join("logs"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    // In the order they were written, as the table's rows are (conditions and items are listed
-    // in the order they first appear).
-    logs.sort();
+    let logs = logs(&dir);
     assert_eq!(logs.len(), 6);
     assert_eq!(summary(logs.clone()), summary(vec![csv.clone()]));
     let s = summary(vec![csv.clone()]);
@@ -824,11 +822,7 @@ hold_s = 1.5
     assert!((zeta - 0.094).abs() < 0.1 * 0.094, "zeta {zeta}");
     // The shaped-fitted block ran with that design on the shoulder: the daemon logged the change.
     let events = {
-        let logs: Vec<PathBuf> = std::fs::read_dir(dir.join("logs"))
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-            .collect();
+        let logs = logs(&dir);
         let [log] = &logs[..] else { panic!("{logs:?}") };
         common::events(&common::read_mcap(log)).to_vec()
     };

@@ -9,10 +9,10 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
-use rosc::{OscMessage, OscPacket, OscType};
+use rosc::{OscMessage, OscType};
 use thirdarm_study::protocol::Item;
 
-use super::daemon::messages;
+use super::daemon::{messages, send_to};
 
 /// How often the tablet is asked again for what is still missing (a tablet that joined late or
 /// lost a datagram catches up).
@@ -183,15 +183,7 @@ impl Tablet {
     }
 
     fn send(&self, addr: &str, args: Vec<OscType>) -> anyhow::Result<()> {
-        let bytes = rosc::encoder::encode(&OscPacket::Message(OscMessage {
-            addr: addr.into(),
-            args,
-        }))
-        .map_err(|e| anyhow::anyhow!("encoding {addr}: {e}"))?;
-        self.socket
-            .send_to(&bytes, self.tablet)
-            .with_context(|| format!("sending {addr} to the tablet at {}", self.tablet))?;
-        Ok(())
+        send_to(&self.socket, self.tablet, addr, args).context("sending to the tablet")
     }
 
     fn refuse(&mut self, what: &str, why: String) -> anyhow::Result<()> {

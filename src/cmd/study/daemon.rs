@@ -168,15 +168,7 @@ impl DaemonLink {
 
     /// Send one message to the daemon.
     pub fn send(&self, addr: &str, args: Vec<OscType>) -> anyhow::Result<()> {
-        let bytes = rosc::encoder::encode(&OscPacket::Message(OscMessage {
-            addr: addr.into(),
-            args,
-        }))
-        .map_err(|e| anyhow::anyhow!("encoding {addr}: {e}"))?;
-        self.socket
-            .send_to(&bytes, self.osc)
-            .with_context(|| format!("sending {addr} to the daemon at {}", self.osc))?;
-        Ok(())
+        send_to(&self.socket, self.osc, addr, args).context("sending to the daemon")
     }
 
     /// Wait until the daemon drives the servos: its position telemetry arrives.
@@ -348,6 +340,24 @@ fn receive(socket: &UdpSocket, tx: &mpsc::Sender<Reply>, ready: &AtomicBool) {
             }
         }
     }
+}
+
+/// Send one OSC message from `socket` to `to`.
+pub fn send_to(
+    socket: &UdpSocket,
+    to: SocketAddr,
+    addr: &str,
+    args: Vec<OscType>,
+) -> anyhow::Result<()> {
+    let bytes = rosc::encoder::encode(&OscPacket::Message(OscMessage {
+        addr: addr.into(),
+        args,
+    }))
+    .map_err(|e| anyhow::anyhow!("encoding {addr}: {e}"))?;
+    socket
+        .send_to(&bytes, to)
+        .with_context(|| format!("sending {addr} to {to}"))?;
+    Ok(())
 }
 
 /// The messages of a packet, bundles unpacked.
