@@ -49,15 +49,12 @@ impl Answers {
                 Ok(())
             }
             Answers::Tablet(t) => {
-                t.send(
-                    "/study/ask/block",
-                    vec![
-                        OscType::String(subject.into()),
-                        OscType::Int(block as i32),
-                        OscType::String(condition.into()),
-                    ],
-                )?;
-                t.ratings(items, store)
+                let context = vec![
+                    OscType::String(subject.into()),
+                    OscType::Int(block as i32),
+                    OscType::String(condition.into()),
+                ];
+                t.ratings(context, items, store)
             }
         }
     }
@@ -252,13 +249,17 @@ impl Tablet {
         }
     }
 
+    /// Ask `items` of the block `context` names (`/study/ask/block` before the items, each
+    /// time they are asked).
     fn ratings(
         &mut self,
+        context: Vec<OscType>,
         items: &[&Item],
         store: &mut dyn FnMut(&Item, i64) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
         let mut missing: Vec<&Item> = items.to_vec();
         let ask = |t: &Tablet, missing: &Vec<&Item>| {
+            t.send("/study/ask/block", context.clone())?;
             for i in missing {
                 t.send(
                     "/study/ask",
