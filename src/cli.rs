@@ -35,6 +35,8 @@ enum Command {
     /// What a run did, from its log: moves (time penalty, residual vibration), notes
     /// (lateness), loop and bus counts, faults, rejected OSC; per-move SVG plots.
     Report(cmd::report::Args),
+    /// The user study: run a subject's session of a protocol; summarise the ratings.
+    Study(cmd::study::Args),
 }
 
 /// How a subcommand failed, which decides the exit code.
@@ -76,6 +78,7 @@ pub fn main() -> ExitCode {
         Command::Ident(a) => cmd::ident::run(a),
         Command::Log(a) => cmd::log::run(a),
         Command::Report(a) => cmd::report::run(a),
+        Command::Study(a) => cmd::study::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,3 +8,4 @@ pub mod report;
 pub mod run;
 pub mod shaper;
 pub mod sim;
+pub mod study;
