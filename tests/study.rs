@@ -527,17 +527,57 @@ fn a_six_subject_study_runs_unattended_and_summarises_like_scipy() {
 
     // The summary of the logs equals that of the table, and both what scipy computes.
     let csv = dir.join("ratings.csv");
-    let summary = |files: Vec<PathBuf>| -> Value {
+    let summary = |files: Vec<PathBuf>| -> (Value, Value) {
         let mut cmd = Command::new(BIN);
         cmd.args(["study", "summary", "--json"]).args(files);
         let mut v: Value = serde_json::from_str(&ok(cmd.output().unwrap())).unwrap();
-        v.as_object_mut().unwrap().remove("blocks");
-        v
+        let o = v.as_object_mut().unwrap();
+        o.remove("blocks");
+        let physics = o.remove("physics").unwrap();
+        (v, physics)
     };
     let logs = logs(&dir);
     assert_eq!(logs.len(), 6);
-    assert_eq!(summary(logs.clone()), summary(vec![csv.clone()]));
-    let s = summary(vec![csv.clone()]);
+    let (of_logs, physics) = summary(logs.clone());
+    let (of_csv, none) = summary(vec![csv.clone()]);
+    assert_eq!(of_logs, of_csv);
+    assert_eq!(
+        none,
+        serde_json::json!([]),
+        "a table has no logs to measure"
+    );
+    // The physics per condition, from the same logs: the same script shaped rings a twentieth
+    // of what it rings unshaped, for the shaper's delay; standing still moves nothing.
+    let of = |c: &str| {
+        physics
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["condition"] == c)
+            .unwrap_or_else(|| panic!("{c} in {physics}"))
+            .clone()
+    };
+    let (shaped, unshaped) = (of("shaped"), of("unshaped"));
+    eprintln!(
+        "physics: shaped {shaped}, unshaped {unshaped}, stationary {}",
+        of("stationary")
+    );
+    assert_eq!(of("stationary")["moves"], 0);
+    // The moves whose shaped command settled within their block (a return interrupts the
+    // first move of a short block before it does).
+    assert!(shaped["moves"].as_u64().unwrap() >= 3, "{shaped}");
+    let (rs, ru) = (
+        shaped["residual_rms_pct"].as_f64().unwrap(),
+        unshaped["residual_rms_pct"].as_f64().unwrap(),
+    );
+    assert!(rs <= 0.05 * ru, "shaped residual {rs} % vs unshaped {ru} %");
+    assert!(shaped["penalty_s"].as_f64().unwrap() > 0.5, "{shaped}");
+    assert!(
+        unshaped["penalty_s"].as_f64().unwrap().abs() < 0.01,
+        "{unshaped}"
+    );
+
+    let s = of_csv;
     assert_eq!(s["paired"]["wilcoxon"]["method"], "exact");
     compare_with_scipy(&csv, &[&csv], "unshaped");
 

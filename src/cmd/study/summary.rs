@@ -1,9 +1,11 @@
 //! `thirdarm study summary`: the study's statistics from its answers tables or the daemon's
 //! logs, as tables, JSON and SVG charts.
 //!
-//! Reading, the statistics and the output are separate steps, so that the physics of each
-//! condition (residual vibration, time penalty) can be computed from the logs beside the
-//! ratings: [`Answers::blocks`] holds each block's log and time window by condition.
+//! Reading, the statistics and the output are separate steps. The physics of each condition
+//! (residual vibration, time penalty) comes from the same logs through `thirdarm report`'s
+//! analysis: [`Answers::blocks`] holds each block's log and time window by condition, and
+//! [`physics`] sums the moves of every block up by condition, so that comfort can be read
+//! against vibration and delay.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -40,12 +42,79 @@ struct Answers {
     blocks: Vec<BlockWindow>,
 }
 
-/// The JSON document: the summary and the blocks of the logs.
+/// The JSON document: the summary, the blocks of the logs and the physics per condition.
 #[derive(Serialize)]
 struct Document<'a> {
     #[serde(flatten)]
     summary: &'a Summary,
     blocks: &'a [BlockWindow],
+    physics: &'a [Physics],
+}
+
+/// What the moves of one condition's blocks did, measured on the logs (`thirdarm report`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Physics {
+    /// The condition.
+    pub condition: String,
+    /// Moves with a measured residual (the joints with a link angle).
+    pub moves: usize,
+    /// Mean time penalty of those moves (s).
+    pub penalty_s: f64,
+    /// Mean and largest residual peak, % of the move's distance.
+    pub residual_peak_pct: f64,
+    /// See `residual_peak_pct`.
+    pub residual_peak_pct_max: f64,
+    /// Mean residual RMS, % of the move's distance.
+    pub residual_rms_pct: f64,
+}
+
+/// The physics of every condition over the blocks' windows, in condition order of first
+/// appearance. Each log is analysed once.
+fn physics(blocks: &[BlockWindow]) -> Result<Vec<Physics>, CmdError> {
+    let mut reports: Vec<(PathBuf, thirdarm_report::Report)> = Vec::new();
+    let mut by: Vec<(String, Vec<thirdarm_report::Move>)> = Vec::new();
+    for b in blocks {
+        if !reports.iter().any(|(p, _)| p == &b.log) {
+            let bytes = std::fs::read(&b.log)
+                .map_err(|e| CmdError::Invalid(format!("cannot read {}: {e}", b.log.display())))?;
+            let run = thirdarm_report::read(&bytes)
+                .map_err(|e| CmdError::Invalid(format!("{}: {e}", b.log.display())))?;
+            reports.push((b.log.clone(), thirdarm_report::analyse(&run)));
+        }
+        let report = &reports
+            .iter()
+            .find(|(p, _)| p == &b.log)
+            .expect("read above")
+            .1;
+        let origin = report.start_unix_ns as f64 * 1e-9;
+        let end = if b.end.is_nan() { f64::INFINITY } else { b.end };
+        let moves = report
+            .moves
+            .iter()
+            .filter(|m| m.residual.is_some() && (b.start..end).contains(&(origin + m.start_s)))
+            .cloned();
+        match by.iter_mut().find(|(c, _)| c == &b.condition) {
+            Some((_, v)) => v.extend(moves),
+            None => by.push((b.condition.clone(), moves.collect())),
+        }
+    }
+    Ok(by
+        .into_iter()
+        .map(|(condition, moves)| {
+            let n = moves.len().max(1) as f64;
+            let r = |f: fn(&thirdarm_report::Residual) -> f64| {
+                moves.iter().filter_map(move |m| m.residual.as_ref().map(f))
+            };
+            Physics {
+                condition,
+                moves: moves.len(),
+                penalty_s: moves.iter().filter_map(|m| m.penalty_s).sum::<f64>() / n,
+                residual_peak_pct: r(|x| x.peak_pct).sum::<f64>() / n,
+                residual_peak_pct_max: r(|x| x.peak_pct).fold(0.0, f64::max),
+                residual_rms_pct: r(|x| x.rms_pct).sum::<f64>() / n,
+            }
+        })
+        .collect())
 }
 
 /// Run `thirdarm study summary`.
@@ -59,8 +128,8 @@ pub fn run(args: SummaryArgs) -> CmdResult {
     if !answers.rows.iter().any(|r| r.kind == Kind::Rating) {
         return Err(CmdError::Invalid("no ratings in the files given".into()));
     }
-    // The ratings' statistics; the physics of each condition is measured, separately, over
-    // `answers.blocks` (each block's log and window by condition).
+    // The ratings' statistics, and the physics of each condition over its blocks' windows.
+    let physics = physics(&answers.blocks)?;
     let summary = summarise(
         &answers.rows,
         &Options {
@@ -75,6 +144,7 @@ pub fn run(args: SummaryArgs) -> CmdResult {
         let doc = Document {
             summary: &summary,
             blocks: &answers.blocks,
+            physics: &physics,
         };
         println!(
             "{}",
@@ -82,8 +152,30 @@ pub fn run(args: SummaryArgs) -> CmdResult {
         );
     } else {
         print_text(&summary);
+        print_physics(&physics);
     }
     Ok(())
+}
+
+fn print_physics(p: &[Physics]) {
+    if p.is_empty() {
+        return;
+    }
+    println!(
+        "\nphysics per condition (the moves of its blocks, from the logs):\n{:<16} {:>5} {:>10} {:>22} {:>12}",
+        "condition", "moves", "penalty s", "residual peak % (max)", "residual rms %"
+    );
+    for c in p {
+        println!(
+            "{:<16} {:>5} {:>10.3} {:>13.2} ({:>6.2}) {:>12.2}",
+            c.condition,
+            c.moves,
+            c.penalty_s,
+            c.residual_peak_pct,
+            c.residual_peak_pct_max,
+            c.residual_rms_pct
+        );
+    }
 }
 
 /// The answers of every file; an answer found in several (a table and the log of the same
