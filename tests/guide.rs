@@ -5,7 +5,7 @@
 //!
 //! | kind | what the test does |
 //! |---|---|
-//! | `sh build` | checked to be the one build line (`cargo build --release --locked`) |
+//! | `sh build` | checked to be the one build line (`cargo build --release --locked`), which `.ci/run` runs |
 //! | `sh daemon` | started in the background, until the next plain block stops it as Ctrl-C does |
 //! | `sh client` | run while the daemon runs: Pd until it prints `thirdarm: demo done`, `beat.py` until its notes are played, anything else until it exits |
 //! | `sh` | run as one script (`sh -e`), the daemon stopped first; it must succeed |
