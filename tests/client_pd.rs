@@ -7,12 +7,11 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
 use std::process::{Command, Stdio};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use common::process::stderr_lines;
 use common::tools::{program, repo};
 use common::*;
 use thirdarm_daemon::config::Override;
@@ -63,15 +62,7 @@ fn pd_plays_the_example_patch() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("pd starts");
-    let (tx, rx) = mpsc::channel();
-    let stderr = child.stderr.take().unwrap();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let rx = stderr_lines(&mut child);
     let mut printed = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(40);
     while !printed.iter().any(|l: &String| l == "thirdarm: demo done") {

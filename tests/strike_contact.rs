@@ -11,6 +11,8 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use common::*;
+use rand::rngs::SmallRng;
+use rand::{RngExt, SeedableRng};
 use rosc::OscType;
 use thirdarm_daemon::config::Config;
 
@@ -36,21 +38,6 @@ fn with_lags(lags: &BTreeMap<String, f64>) -> String {
         BUILTIN_SIM.matches("lag_ms = ").count()
     );
     out
-}
-
-/// A small deterministic generator (xorshift64*), so that the random notes repeat.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
 }
 
 /// What a run logged about its notes: when each was due (Unix ns), the daemon's estimated
@@ -178,16 +165,17 @@ fn random_timetagged_notes_meet_their_drums_on_time_with_the_fitted_lag() {
     // 3. 20 random timetagged notes over the whole map, each due 1.2-1.6 s after the last (so
     // that no note's pose leaves before the last one's strike).
     let d = start_from(Some(&lagged), false, &[]);
-    let mut rng = Rng(0x3da7_2026);
+    // Seeded, so that the random notes repeat.
+    let mut rng = SmallRng::seed_from_u64(2026);
     let mut due = unix_ns() + 1_500_000_000;
     for _ in 0..20 {
-        let n = notes[rng.below(notes.len() as u64) as usize];
+        let n = notes[rng.random_range(0..notes.len())];
         d.send_at(
             due,
             "/arm/note",
             vec![OscType::Int(n as i32), OscType::Int(100)],
         );
-        due += 1_200_000_000 + rng.below(400) * 1_000_000;
+        due += 1_200_000_000 + rng.random_range(0..400u64) * 1_000_000;
     }
     std::thread::sleep(Duration::from_nanos(due - unix_ns()) + Duration::from_millis(500));
     let finished = d.daemon.shutdown();

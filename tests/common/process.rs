@@ -89,15 +89,7 @@ impl Process {
             .stderr(Stdio::piped())
             .spawn()
             .expect("thirdarm starts");
-        let (tx, rx) = mpsc::channel();
-        let stderr = child.stderr.take().unwrap();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
+        let rx = stderr_lines(&mut child);
         let mut seen = Vec::new();
         let deadline = Instant::now() + Duration::from_secs(20);
         let osc = loop {
@@ -185,6 +177,21 @@ impl Drop for Process {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// The lines `child` writes on its (piped) stderr, as they come: read on a thread of their own,
+/// so that the child never blocks on a full pipe and a test waits on them with a deadline.
+pub fn stderr_lines(child: &mut Child) -> mpsc::Receiver<String> {
+    let (tx, rx) = mpsc::channel();
+    let stderr = child.stderr.take().expect("stderr piped");
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
 }
 
 /// The built-in 3rdArm config on a `thirdarm sim` started by [`start_sim`] at `link`.
