@@ -28,7 +28,8 @@ enum Command {
     Dxl(cmd::dxl::Args),
     /// Design and evaluate command shapers.
     Shaper(cmd::shaper::Args),
-    /// Identify the arm's vibration model (wn, zeta) from MCAP logs.
+    /// Identify the arm from MCAP logs: its vibration model (wn, zeta), each joint's tracking lag,
+    /// and how the mode follows the elbow (a calibration routine and the shaper schedule).
     Ident(cmd::ident::Args),
     /// Log files: recover a crashed run's log into a complete MCAP file.
     Log(cmd::log::Args),
