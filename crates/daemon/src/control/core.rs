@@ -374,7 +374,7 @@ impl ControlCore {
             self.joints[i].planned = rest;
         }
         for i in 0..self.joints.len() {
-            self.follow_pose(i, &[], emit);
+            self.follow_pose(i, None, emit);
             let rest = self.joints[i].rest;
             self.move_to(i, rest, None, emit);
         }
@@ -471,9 +471,11 @@ impl ControlCore {
         }
     }
 
-    /// Joint `i`'s scheduled shaper, for a move with the pose `pose` (its own angle aside).
-    fn follow_pose(&mut self, i: usize, pose: &[(JointIndex, f64)], emit: &mut dyn FnMut(RtEvent)) {
+    /// Joint `i`'s scheduled shaper, for a move to note `note`'s pose (or, without one, with
+    /// the other joints where they will be).
+    fn follow_pose(&mut self, i: usize, note: Option<usize>, emit: &mut dyn FnMut(RtEvent)) {
         if let Some((s, _)) = self.joints[i].schedule {
+            let pose = note.map_or(&[][..], |n| &self.notes[n].pose[..]);
             let q = self.schedule_angle(&s, pose);
             self.follow(i, q, emit);
         }
@@ -672,14 +674,14 @@ impl ControlCore {
         match command {
             Command::MoveTo(m) => {
                 let j = m.joint().get();
-                self.follow_pose(j, &[], emit);
+                self.follow_pose(j, None, emit);
                 self.move_to(j, m.angle(), m.velocity(), emit);
                 self.joints[j].planned = self.joints[j].ramp.target();
             }
             Command::FollowSchedule(joint) => {
                 let i = joint.get();
                 self.joints[i].following = true;
-                self.follow_pose(i, &[], emit);
+                self.follow_pose(i, None, emit);
             }
             Command::Note(n) => self.note(n, None, now, emit),
             Command::ShaperEnable { joint, enabled } => self.set_shaping(joint, enabled, emit),
@@ -745,9 +747,7 @@ impl ControlCore {
                 // Each scheduled shaper is designed for the pose before its move starts.
                 for k in 0..self.notes[n].pose.len() {
                     let j = self.notes[n].pose[k].0.get();
-                    let pose = std::mem::take(&mut self.notes[n].pose);
-                    self.follow_pose(j, &pose, emit);
-                    self.notes[n].pose = pose;
+                    self.follow_pose(j, Some(n), emit);
                 }
                 for k in 0..self.notes[n].pose.len() {
                     let (j, a) = self.notes[n].pose[k];
