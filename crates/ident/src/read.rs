@@ -7,7 +7,6 @@
 use std::collections::{BTreeMap, HashMap};
 
 use mcap::records::Record;
-use mcap::sans_io::linear_reader::LinearReadEvent;
 use thirdarm_log::{linear, parse_joint_topic, CommandMsg, JointStream, LinkMsg, StateMsg};
 
 use crate::error::IdentError;
@@ -113,56 +112,25 @@ pub fn read_log(
     filter: JointFilter<'_>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Recording, IdentError> {
-    let mut reader = linear::reader(bytes.len());
     let total = bytes.len() as u64;
-    let mut fed = 0usize;
-    let mut good_end = 0usize;
-    let mut records = 0u64;
     let mut sink = Sink {
         filter,
         ..Sink::default()
     };
-    let mut cut: Option<String> = None;
-    while let Some(event) = reader.next_event() {
-        match event {
-            Ok(LinearReadEvent::ReadRequest(need)) => {
-                linear::feed(&mut reader, bytes, &mut fed, need)
-            }
-            Ok(LinearReadEvent::Record { data, opcode }) => {
-                records += 1;
-                good_end = fed;
-                let record = match mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        cut = Some(format!("unreadable record: {e}"));
-                        break;
-                    }
-                };
-                if let Err(e) = sink.record(record) {
-                    cut = Some(format!("unreadable chunk: {e}"));
-                    break;
-                }
-                if records % 64 == 0 {
-                    progress(fed as u64, total);
-                }
-            }
-            Err(e) => {
-                if records == 0
-                    && (fed < mcap::MAGIC.len() || matches!(e, mcap::McapError::BadMagic))
-                {
-                    return Err(IdentError::NotMcap {
-                        path: path.into(),
-                        reason: e.to_string(),
-                    });
-                }
-                cut = Some(match e {
-                    mcap::McapError::UnexpectedEof => "the file ends inside a record".into(),
-                    e => e.to_string(),
-                });
-                break;
-            }
+    let mut records = 0u64;
+    let scan = linear::scan(bytes, |record, fed| {
+        sink.record(record);
+        records += 1;
+        if records % 64 == 0 {
+            progress(fed as u64, total);
         }
-    }
+    })
+    .map_err(|e| IdentError::NotMcap {
+        path: path.into(),
+        reason: e.0,
+    })?;
+    let good_end = scan.good_end;
+    let cut = scan.cut;
     progress(total, total);
     let truncation = cut.map(|reason| Truncation {
         bytes_read: good_end as u64,
@@ -211,13 +179,8 @@ struct Sink<'a> {
 }
 
 impl Sink<'_> {
-    fn record(&mut self, record: Record<'_>) -> Result<(), mcap::McapError> {
+    fn record(&mut self, record: Record<'_>) {
         match record {
-            Record::Chunk { header, data } => {
-                for inner in mcap::read::ChunkReader::new(header, &data)? {
-                    self.record(inner?)?;
-                }
-            }
             Record::Channel(ch) => {
                 let wanted = parse_joint_topic(&ch.topic).and_then(|(joint, stream)| {
                     let keep = match self.filter {
@@ -234,7 +197,7 @@ impl Sink<'_> {
                 self.messages += 1;
                 let t0 = *self.t0_ns.get_or_insert(header.log_time);
                 let Some(Some((joint, stream))) = self.channels.get(&header.channel_id) else {
-                    return Ok(());
+                    return;
                 };
                 let t = (i128::from(header.log_time) - i128::from(t0)) as f64 * 1e-9;
                 let log = self.joints.entry(joint.clone()).or_default();
@@ -258,7 +221,6 @@ impl Sink<'_> {
             }
             _ => {}
         }
-        Ok(())
     }
 }
 

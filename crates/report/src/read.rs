@@ -6,7 +6,6 @@
 use std::collections::{BTreeMap, HashMap};
 
 use mcap::records::Record;
-use mcap::sans_io::linear_reader::LinearReadEvent;
 use thirdarm_log::{
     linear, parse_joint_topic, CommandMsg, EventMsg, JointStream, LinkMsg, OscInMsg, StatsMsg,
     CONFIG_TOPIC, EVENTS_TOPIC, OSC_IN_TOPIC, STATS_TOPIC,
@@ -119,47 +118,14 @@ impl Kind {
 
 /// Read every message the report uses from the bytes of a log, finished or not.
 pub fn read(bytes: &[u8]) -> Result<Run, ReadError> {
-    let mut reader = linear::reader(bytes.len());
-    let mut fed = 0usize;
     let mut channels: HashMap<u16, Kind> = HashMap::new();
     let mut raw: Vec<(u64, Decoded)> = Vec::new();
     let mut malformed = 0u64;
-    let mut records = 0u64;
-    let mut truncated = None;
-    while let Some(event) = reader.next_event() {
-        match event {
-            Ok(LinearReadEvent::ReadRequest(need)) => {
-                linear::feed(&mut reader, bytes, &mut fed, need)
-            }
-            Ok(LinearReadEvent::Record { data, opcode }) => {
-                records += 1;
-                let outcome = mcap::parse_record(opcode, data).and_then(|record| {
-                    if let Record::Chunk { header, data } = record {
-                        for inner in mcap::read::ChunkReader::new(header, &data)? {
-                            on_record(inner?, &mut channels, &mut raw, &mut malformed);
-                        }
-                    } else {
-                        on_record(record, &mut channels, &mut raw, &mut malformed);
-                    }
-                    Ok(())
-                });
-                if let Err(e) = outcome {
-                    truncated = Some(format!("unreadable record: {e}"));
-                    break;
-                }
-            }
-            Err(e) => {
-                if records == 0 {
-                    return Err(ReadError::NotMcap(e.to_string()));
-                }
-                truncated = Some(match e {
-                    mcap::McapError::UnexpectedEof => "the file ends inside a record".into(),
-                    e => e.to_string(),
-                });
-                break;
-            }
-        }
-    }
+    let scan = linear::scan(bytes, |record, _| {
+        on_record(record, &mut channels, &mut raw, &mut malformed)
+    })
+    .map_err(|e| ReadError::NotMcap(e.0))?;
+    let truncated = scan.cut;
     let Some(start) = raw.iter().map(|(t, _)| *t).min() else {
         return Err(ReadError::Empty(
             truncated.map(|t| format!(" ({t})")).unwrap_or_default(),
