@@ -271,59 +271,41 @@ fn check_config_and_run_refuse_a_network_listen_without_osc_allow() {
         )),
         "{stderr}"
     );
-    // The same through --listen, naming the flag.
+    // The same through --listen, naming the flag; and --allow, checked like the file's list.
     let logs = dir.path().join("logs");
-    let out = thirdarm(&[
-        "run",
-        "--sim",
-        "--listen",
-        "0.0.0.0:7400",
-        "--log-dir",
-        logs.to_str().unwrap(),
-        "--duration",
-        "1",
-    ]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    let run = |listen: &str, allow: Option<&str>| {
+        let mut args = vec![
+            "run",
+            "--sim",
+            "--no-realtime",
+            "--duration",
+            "1",
+            "--listen",
+            listen,
+        ];
+        args.extend(allow.map(|a| ["--allow", a]).into_iter().flatten());
+        args.extend(["--log-dir", logs.to_str().unwrap()]);
+        let out = thirdarm(&args);
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (code, stderr) = run("0.0.0.0:7400", None);
+    assert_eq!(code, Some(2), "{stderr}");
     assert!(
         stderr.starts_with(&format!("--listen: osc.listen = 0.0.0.0:7400 {needs}")),
         "{stderr}"
     );
     assert!(!logs.exists(), "a refused run started logging");
-    // --allow gives the list on the command line, checked like the file's.
-    let out = thirdarm(&[
-        "run",
-        "--sim",
-        "--listen",
-        "0.0.0.0:7400",
-        "--allow",
-        "127.0.0.1,10.0.0.0/33",
-        "--log-dir",
-        logs.to_str().unwrap(),
-        "--duration",
-        "1",
-    ]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    let (code, stderr) = run("0.0.0.0:7400", Some("127.0.0.1,10.0.0.0/33"));
+    assert_eq!(code, Some(2), "{stderr}");
     assert!(
         stderr.starts_with("--allow: osc.allow: \"10.0.0.0/33\": \"/33\" is not a prefix length"),
         "{stderr}"
     );
-    let out = thirdarm(&[
-        "run",
-        "--sim",
-        "--listen",
-        "0.0.0.0:0",
-        "--allow",
-        "127.0.0.1,10.0.0.0/24",
-        "--log-dir",
-        logs.to_str().unwrap(),
-        "--no-realtime",
-        "--duration",
-        "1",
-    ]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let (code, stderr) = run("0.0.0.0:0", Some("127.0.0.1,10.0.0.0/24"));
+    assert_eq!(code, Some(0), "{stderr}");
     assert!(
         stderr.contains(" from 127.0.0.1/32, 10.0.0.0/24, "),
         "{stderr}"
