@@ -112,8 +112,9 @@ fn the_oscsend_session_and_timetagged_bundles() {
         let lateness = p.value["lateness"].as_f64().unwrap();
         let contact = *tag as f64 * 1e-9 + lateness;
         let said = p.log_time as f64 * 1e-9 - contact;
+        // (The estimate may be the reading's own time: 0, to the rounding of seconds in f64.)
         assert!(
-            (0.0..0.015).contains(&said),
+            (-1e-6..0.015).contains(&said),
             "note {note}: said {said} s after its contact"
         );
         let truth = contacts
