@@ -32,6 +32,15 @@ pub trait Port {
     /// when the link is gone.
     fn read(&mut self, buf: &mut [u8], deadline: Self::Instant) -> io::Result<usize>;
 
+    /// The bytes that have arrived already, without waiting: `Ok(0)` when none have. A host
+    /// that must not block (a control loop gathering a read's replies over several ticks) reads
+    /// with this.
+    fn read_ready(&mut self, buf: &mut [u8]) -> io::Result<usize>;
+
+    /// Wait until `t` on the link's clock (return at once when it has passed): the host holds
+    /// its next packet until the replies of the last read have left the half-duplex wire.
+    fn wait_until(&mut self, t: Self::Instant);
+
     /// Drop bytes received and not read yet (stale replies before a new request).
     fn discard_input(&mut self) -> io::Result<()>;
 

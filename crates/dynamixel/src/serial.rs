@@ -2,7 +2,8 @@
 //! pseudo-terminal; and the FTDI latency timer, which decides how long every reply waits in the
 //! adapter.
 
-use std::io::{self, Read, Write};
+use std::io::{self, Read};
+use std::os::fd::{AsRawFd, BorrowedFd};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -89,9 +90,23 @@ impl Port for Serial {
     }
 
     fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
-        // No tcdrain: it would block for the wire time (longer through some USB drivers); the
-        // deadline already counts the request's wire time.
-        let r = self.tty().and_then(|t| t.write_all(bytes));
+        // Straight to write(2): the serial crate's writer polls the port first, and a tty's poll
+        // with no input waiting flushes the kernel's receive work from a worker of ordinary
+        // priority, so a real-time caller would wait on it. No tcdrain either: it would block
+        // for the wire time (longer through some USB drivers), which the deadlines count.
+        let r = self.tty().and_then(|t| {
+            let fd = raw(t);
+            let mut rest = bytes;
+            while !rest.is_empty() {
+                match nix::unistd::write(fd, rest) {
+                    Ok(0) => return Err(io::Error::from(io::ErrorKind::WriteZero)),
+                    Ok(n) => rest = &rest[n..],
+                    Err(nix::errno::Errno::EINTR) => {}
+                    Err(e) => return Err(io::Error::from(e)),
+                }
+            }
+            Ok(())
+        });
         self.closing(r)
     }
 
@@ -119,6 +134,39 @@ impl Port for Serial {
         }
     }
 
+    fn read_ready(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        // Ask how many bytes the line discipline holds (FIONREAD), and read only those: a poll,
+        // or a read that finds the tty empty, first flushes the kernel's receive work and waits
+        // for the worker thread doing it, which runs at ordinary priority and can be starved
+        // for milliseconds on a busy machine. Bytes that worker has not delivered yet are seen
+        // at a later call.
+        let r = self.tty().and_then(|t| {
+            let ready = t.bytes_to_read().map_err(io::Error::from)? as usize;
+            if ready == 0 || buf.is_empty() {
+                return Ok(0);
+            }
+            let want = ready.min(buf.len());
+            loop {
+                match nix::unistd::read(raw(t), &mut buf[..want]) {
+                    Ok(0) => {
+                        return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "port closed"))
+                    }
+                    Ok(n) => return Ok(n),
+                    Err(nix::errno::Errno::EINTR) => {}
+                    Err(e) => return Err(io::Error::from(e)),
+                }
+            }
+        });
+        self.closing(r)
+    }
+
+    fn wait_until(&mut self, t: Instant) {
+        let now = Instant::now();
+        if t > now {
+            std::thread::sleep(t - now);
+        }
+    }
+
     fn discard_input(&mut self) -> io::Result<()> {
         self.tty()?
             .clear(ClearBuffer::Input)
@@ -130,6 +178,12 @@ impl Port for Serial {
         self.tty = Some(open_tty(&self.path, self.baud)?);
         Ok(())
     }
+}
+
+/// The port's descriptor, borrowed for one system call.
+fn raw(tty: &TTYPort) -> BorrowedFd<'_> {
+    // SAFETY: the descriptor is the open port's, and the borrow does not outlive `tty`.
+    unsafe { BorrowedFd::borrow_raw(tty.as_raw_fd()) }
 }
 
 /// Where USB serial adapters appear in sysfs.

@@ -132,6 +132,106 @@ pub struct Bus<P: Port> {
     tx: [u8; BUF_LEN],
     rx: [u8; 256],
     decoder: Box<Decoder<BUF_LEN>>,
+    /// When the replies to the last request will have left the half-duplex wire: the next
+    /// packet is held until then, so that it never collides with them.
+    wire_free_at: Option<P::Instant>,
+    /// The replies a read is gathering (allocated once; taken out while a read runs).
+    gather: Option<Box<Gather<P::Instant>>>,
+}
+
+/// The replies a sync or bulk read waits for, one per entry in request order, gathered as they
+/// arrive: in one blocking call, or over several non-blocking polls ([`Bus::start_sync_read`]).
+struct Gather<I> {
+    /// Each reply's servo and data length, in request order.
+    entries: [(u8, u16); MAX_SERVOS],
+    /// Which have arrived (with data, or refused).
+    arrived: [bool; MAX_SERVOS],
+    count: usize,
+    pending: usize,
+    /// The read's whole wait (what a timeout reports).
+    wait: Duration,
+    /// When a missing reply is given up; `None` when no read is outstanding.
+    deadline: Option<I>,
+    /// The last damaged packet seen meanwhile.
+    corrupt: Option<crate::Error>,
+}
+
+impl<I: Copy> Gather<I> {
+    fn new() -> Box<Self> {
+        Box::new(Gather {
+            entries: [(0, 0); MAX_SERVOS],
+            arrived: [false; MAX_SERVOS],
+            count: 0,
+            pending: 0,
+            wait: Duration::ZERO,
+            deadline: None,
+            corrupt: None,
+        })
+    }
+
+    /// Wait for one reply per `(id, length)` until `deadline` (`wait` after the request).
+    fn begin(&mut self, expect: impl Iterator<Item = (u8, usize)>, wait: Duration, deadline: I) {
+        self.count = 0;
+        for (e, (id, len)) in self.entries.iter_mut().zip(expect) {
+            *e = (id, len as u16);
+            self.count += 1;
+        }
+        self.arrived[..self.count].fill(false);
+        self.pending = self.count;
+        self.wait = wait;
+        self.deadline = Some(deadline);
+        self.corrupt = None;
+    }
+
+    /// A status packet: the first entry of its servo still waiting takes it. Returns whether
+    /// every reply is in.
+    fn accept(
+        &mut self,
+        s: &crate::status::Status<'_>,
+        data: &mut [u8],
+        results: &mut [Result<Ack, ReplyError>],
+    ) -> bool {
+        let mut offset = 0;
+        for i in 0..self.count {
+            let (id, len) = self.entries[i];
+            let len = usize::from(len);
+            if id == s.id && !self.arrived[i] {
+                results[i] = match s.error.error {
+                    Some(e) => Err(ReplyError::Refused(e)),
+                    None if s.params.len() != len => Err(ReplyError::Length {
+                        expected: len,
+                        got: s.params.len(),
+                    }),
+                    None => {
+                        data[offset..offset + len].copy_from_slice(s.params);
+                        Ok(Ack {
+                            alert: s.error.alert,
+                        })
+                    }
+                };
+                self.arrived[i] = true;
+                self.pending -= 1;
+                break;
+            }
+            offset += len;
+        }
+        self.pending == 0
+    }
+
+    /// The read is over: every reply still missing timed out, except that a damaged packet
+    /// belongs to one of them, the first, whose turn it was.
+    fn finish(&mut self, results: &mut [Result<Ack, ReplyError>]) {
+        let mut corrupt = self.corrupt.take();
+        for i in 0..self.count {
+            if !self.arrived[i] {
+                results[i] = Err(match corrupt.take() {
+                    Some(e) => ReplyError::Corrupt(e),
+                    None => ReplyError::Timeout(self.wait),
+                });
+            }
+        }
+        self.deadline = None;
+    }
 }
 
 impl<P: Port> std::fmt::Debug for Bus<P> {
@@ -196,6 +296,8 @@ impl<P: Port> Bus<P> {
             tx: [0; BUF_LEN],
             rx: [0; 256],
             decoder: Box::new(Decoder::new()),
+            wire_free_at: None,
+            gather: Some(Gather::new()),
         }
     }
 
@@ -248,8 +350,9 @@ impl<P: Port> Bus<P> {
         }
     }
 
-    /// Discard stale input, then send `tx[..n]` (before a reply is awaited).
-    fn send(&mut self, n: usize) -> Result<(), BusError> {
+    /// Discard stale input, then send `tx[..n]` (before a reply is awaited); returns when it
+    /// went out.
+    fn send(&mut self, n: usize) -> Result<P::Instant, BusError> {
         self.decoder.reset();
         // A failed discard is harmless (stale bytes are rejected by the decoder) except when
         // the port is gone, which the write reports.
@@ -259,16 +362,39 @@ impl<P: Port> Bus<P> {
 
     /// Send `tx[..n]` without discarding input: for packets no servo answers (sync write),
     /// saving the control loop a system call; the next [`Bus::send`] discards what came in.
-    fn send_only(&mut self, n: usize) -> Result<(), BusError> {
+    /// Held first until the replies to the last request have left the wire. Returns when it
+    /// went out.
+    fn send_only(&mut self, n: usize) -> Result<P::Instant, BusError> {
+        if let Some(t) = self.wire_free_at.take() {
+            self.port.wait_until(t);
+        }
+        let at = self.port.now();
         let r = self.port.write_all(&self.tx[..n]);
-        r.map_err(|e| self.disconnected(e))
+        r.map(|()| at).map_err(|e| self.disconnected(e))
     }
 
-    /// Read until `on_frame` says done or `deadline` passes; returns whether it said done and
-    /// the last decoding error seen.
+    /// A request of `n` bytes that `replies` replies of `reply_bytes` bytes in all answer went
+    /// out at `at`: the wire is theirs for its bus time (the request's own wire time included).
+    /// Returns the host's wait and its deadline.
+    fn sent(
+        &mut self,
+        at: P::Instant,
+        n: usize,
+        replies: usize,
+        reply_bytes: usize,
+    ) -> (Duration, P::Instant) {
+        let busy = self.timing.bus_time(self.baud(), n, replies, reply_bytes);
+        self.wire_free_at = Some(at + busy);
+        let wait = self.deadline(n, replies, reply_bytes);
+        (wait, at + wait)
+    }
+
+    /// Read until `on_frame` says done or `until` passes (with `None`, only what has arrived
+    /// already, without waiting); returns whether it said done and the last decoding error
+    /// seen.
     fn receive(
         &mut self,
-        deadline: P::Instant,
+        until: Option<P::Instant>,
         mut on_frame: impl FnMut(&Frame<'_>) -> bool,
     ) -> Result<(bool, Option<crate::Error>), BusError> {
         let mut last_err = None;
@@ -282,7 +408,10 @@ impl<P: Port> Bus<P> {
             }
         }
         loop {
-            let r = self.port.read(&mut self.rx, deadline);
+            let r = match until {
+                Some(deadline) => self.port.read(&mut self.rx, deadline),
+                None => self.port.read_ready(&mut self.rx),
+            };
             let n = r.map_err(|e| self.disconnected(e))?;
             if n == 0 {
                 return Ok((false, last_err));
@@ -312,11 +441,10 @@ impl<P: Port> Bus<P> {
         params: usize,
         out: &mut [u8],
     ) -> Result<(Ack, usize), BusError> {
-        self.send(n)?;
-        let wait = self.deadline(n, 1, status_len(params));
-        let deadline = self.port.now() + wait;
+        let at = self.send(n)?;
+        let (wait, deadline) = self.sent(at, n, 1, status_len(params));
         let mut result = None;
-        let (done, err) = self.receive(deadline, |f| {
+        let (done, err) = self.receive(Some(deadline), |f| {
             let Ok(s) = f.status() else { return false };
             if s.id != id {
                 return false;
@@ -394,7 +522,7 @@ impl<P: Port> Bus<P> {
         loop {
             let before = found.len();
             let deadline = self.port.now() + gap;
-            self.receive(deadline, |f| {
+            self.receive(Some(deadline), |f| {
                 if let Ok(s) = f.status() {
                     if let [a, b, fw] = *s.params {
                         found.push(PingReply {
@@ -442,7 +570,7 @@ impl<P: Port> Bus<P> {
         data: &[u8],
     ) -> Result<(), BusError> {
         let n = Instruction::Write { address, data }.emit(id, &mut self.tx)?;
-        self.send_only(n)
+        self.send_only(n).map(drop)
     }
 
     /// Register a write to run on [`Bus::action`].
@@ -474,7 +602,7 @@ impl<P: Port> Bus<P> {
     fn simple(&mut self, id: u8, ins: Instruction<'_>) -> Result<(), BusError> {
         let n = ins.emit(id, &mut self.tx)?;
         if id == BROADCAST_ID {
-            return self.send(n);
+            return self.send(n).map(drop);
         }
         self.transfer(id, n, 0, &mut []).map(|_| ())
     }
@@ -484,7 +612,7 @@ impl<P: Port> Bus<P> {
     /// system call; the next transaction that awaits a reply discards what came in.
     pub fn broadcast(&mut self, instruction: &Instruction<'_>) -> Result<(), BusError> {
         let n = instruction.emit(BROADCAST_ID, &mut self.tx)?;
-        self.send_only(n)
+        self.send_only(n).map(drop)
     }
 
     /// Sync write `length` bytes at `address` to each entry's servo; no reply (the raw form of
@@ -588,57 +716,131 @@ impl<P: Port> Bus<P> {
         data: &mut [u8],
         results: &mut [Result<Ack, ReplyError>],
     ) -> Result<(), BusError> {
+        fits(expect.clone(), data, results)?;
+        let at = self.send(n)?;
+        self.begin_gather(at, n, expect);
+        while !self.gather_some(data, results, true)? {}
+        Ok(())
+    }
+
+    /// The request of `n` bytes has been sent: wait for one reply per `(id, length)` (at most
+    /// [`MAX_SERVOS`], which the instructions' own limits keep to).
+    fn begin_gather(
+        &mut self,
+        at: P::Instant,
+        n: usize,
+        expect: impl Iterator<Item = (u8, usize)> + Clone,
+    ) {
         let count = expect.clone().count();
-        let total: usize = expect.clone().map(|(_, l)| l).sum();
-        if results.len() < count || data.len() < total {
-            return Err(crate::Error::BufferTooSmall {
-                needed: total.max(count),
-            }
-            .into());
-        }
-        self.send(n)?;
         let reply_bytes = expect.clone().map(|(_, l)| status_len(l)).sum();
-        let wait = self.deadline(n, count, reply_bytes);
-        let deadline = self.port.now() + wait;
-        for r in results.iter_mut().take(count) {
-            *r = Err(ReplyError::Timeout(wait));
+        let (wait, deadline) = self.sent(at, n, count, reply_bytes);
+        let g = self.gather.as_mut().expect("the gather is put back after each use");
+        g.begin(expect, wait, deadline);
+    }
+
+    /// Take the replies of the read being gathered: until it is over (`block`), or only those
+    /// that have arrived. Returns whether it is over (every reply in, or its deadline passed),
+    /// and then fills in what is missing.
+    fn gather_some(
+        &mut self,
+        data: &mut [u8],
+        results: &mut [Result<Ack, ReplyError>],
+        block: bool,
+    ) -> Result<bool, BusError> {
+        let Some(mut g) = self.gather.take() else {
+            return Ok(true);
+        };
+        let Some(deadline) = g.deadline else {
+            self.gather = Some(g);
+            return Ok(true);
+        };
+        let r = self.receive(block.then_some(deadline), |f| {
+            f.status().is_ok_and(|s| g.accept(&s, data, results))
+        });
+        let over = match r {
+            Ok((all_in, corrupt)) => {
+                g.corrupt = corrupt.or(g.corrupt);
+                all_in || block || self.port.now() >= deadline
+            }
+            Err(e) => {
+                g.deadline = None;
+                self.gather = Some(g);
+                return Err(e);
+            }
+        };
+        if over {
+            g.finish(results);
         }
-        let mut pending = count;
-        let (_, err) = self.receive(deadline, |f| {
-            let Ok(s) = f.status() else { return false };
-            let mut offset = 0;
-            for (i, (id, len)) in expect.clone().enumerate() {
-                if id == s.id && matches!(results[i], Err(ReplyError::Timeout(_))) {
-                    results[i] = match s.error.error {
-                        Some(e) => Err(ReplyError::Refused(e)),
-                        None if s.params.len() != len => Err(ReplyError::Length {
-                            expected: len,
-                            got: s.params.len(),
-                        }),
-                        None => {
-                            data[offset..offset + len].copy_from_slice(s.params);
-                            Ok(Ack {
-                                alert: s.error.alert,
-                            })
-                        }
-                    };
-                    pending -= 1;
-                    break;
-                }
-                offset += len;
+        self.gather = Some(g);
+        Ok(over)
+    }
+
+    /// Send a sync read of `length` bytes at `address` of `ids` and return at once: a control
+    /// loop that must not wait on the bus gathers the replies with [`Bus::poll_read`] at its
+    /// later ticks. Input left over is read away first without the tty flush that
+    /// [`Port::discard_input`] may be (which can wait on a kernel worker). Packets sent before
+    /// the read is over wait only until its replies have left the wire ([`Bus::sync_write`]
+    /// of the next goals, say); another read, or any request that awaits a reply, abandons it.
+    pub fn start_sync_read(
+        &mut self,
+        address: u16,
+        length: u16,
+        ids: &[u8],
+    ) -> Result<(), BusError> {
+        let n = Instruction::SyncRead {
+            address,
+            length,
+            ids,
+        }
+        .emit(BROADCAST_ID, &mut self.tx)?;
+        self.read_away_input()?;
+        let at = self.send_only(n)?;
+        let per = usize::from(length);
+        self.begin_gather(at, n, ids.iter().map(|&id| (id, per)));
+        Ok(())
+    }
+
+    /// Gather what has arrived of the read [`Bus::start_sync_read`] started, without waiting:
+    /// `Ok(true)` once the read is over (every reply in, or its deadline passed, the missing
+    /// ones then [`ReplyError::Timeout`], or [`ReplyError::Corrupt`] for the one a damaged
+    /// packet belonged to), also when no read is outstanding; `Ok(false)` while replies may
+    /// still come. `data` and `results` are laid out as for [`Bus::sync_read_bytes_into`]; pass
+    /// the same ones at every call for one read (each reply is written as it arrives).
+    pub fn poll_read(
+        &mut self,
+        data: &mut [u8],
+        results: &mut [Result<Ack, ReplyError>],
+    ) -> Result<bool, BusError> {
+        if let Some(g) = self.gather.as_ref().filter(|g| g.deadline.is_some()) {
+            let expect = g.entries[..g.count]
+                .iter()
+                .map(|&(id, l)| (id, usize::from(l)));
+            fits(expect, data, results)?;
+        }
+        self.gather_some(data, results, false)
+    }
+
+    /// Whether a read started by [`Bus::start_sync_read`] is still gathering replies.
+    pub fn read_pending(&self) -> bool {
+        self.gather.as_ref().is_some_and(|g| g.deadline.is_some())
+    }
+
+    /// Read away and drop the bytes that have arrived (without waiting), and forget any
+    /// partial packet: what is left of earlier replies.
+    fn read_away_input(&mut self) -> Result<(), BusError> {
+        // Bounded: a port that streams garbage faster than it is read is not waited out here.
+        for _ in 0..16 {
+            let n = self
+                .port
+                .read_ready(&mut self.rx)
+                .map_err(|e| self.disconnected(e))?;
+            if n == 0 {
+                break;
             }
-            pending == 0
-        })?;
-        if let Some(e) = err {
-            // A damaged reply belongs to one of the servos still missing; the first of them is
-            // the one whose turn it was.
-            if let Some(r) = results
-                .iter_mut()
-                .take(count)
-                .find(|r| matches!(r, Err(ReplyError::Timeout(_))))
-            {
-                *r = Err(ReplyError::Corrupt(e));
-            }
+        }
+        self.decoder.reset();
+        if let Some(g) = self.gather.as_mut() {
+            g.deadline = None;
         }
         Ok(())
     }
@@ -747,6 +949,23 @@ impl<P: Port> Bus<P> {
         self.sync_read_into(reg, ids, &mut out)?;
         Ok(out)
     }
+}
+
+/// Whether `data` and `results` have room for one reply per `(id, length)`.
+fn fits(
+    expect: impl Iterator<Item = (u8, usize)> + Clone,
+    data: &[u8],
+    results: &[Result<Ack, ReplyError>],
+) -> Result<(), BusError> {
+    let count = expect.clone().count();
+    let total: usize = expect.map(|(_, l)| l).sum();
+    if results.len() < count || data.len() < total {
+        return Err(crate::Error::BufferTooSmall {
+            needed: total.max(count),
+        }
+        .into());
+    }
+    Ok(())
 }
 
 fn owned(

@@ -152,19 +152,16 @@ fn a_silent_servo_times_out_at_its_deadline_on_the_virtual_clock() {
         matches!(e, BusError::Reply { id: 3, error: ReplyError::Timeout(d) } if d == deadline),
         "{e}"
     );
-    // The request's wire time passes while it is sent, then the whole deadline.
-    let sent = timing::wire_time(timing::instruction_len(0), BAUD);
-    assert_eq!(bus.port().now() - t0, sent + deadline);
+    // The deadline runs from when the request started on the wire (its bus time counts the
+    // request's own bytes).
+    assert_eq!(bus.port().now() - t0, deadline);
     // In a sync read the others still answer, each with its own result, and the read ends at
     // the deadline.
     let ids = [1, 2, 3, 4];
     let deadline = bus.deadline(timing::sync_read_len(4), 4, 4 * status_len(4));
     let t0 = bus.port().now();
     let r = bus.sync_read(mx64::PRESENT_POSITION, &ids).unwrap();
-    assert_eq!(
-        bus.port().now() - t0,
-        timing::wire_time(timing::sync_read_len(4), BAUD) + deadline
-    );
+    assert_eq!(bus.port().now() - t0, deadline);
     for (i, id) in ids.into_iter().enumerate() {
         match id {
             3 => assert_eq!(r[i], Err(ReplyError::Timeout(deadline))),
@@ -298,6 +295,81 @@ fn sync_write_then_sync_and_bulk_read_of_four() {
     let leds = bus.sync_read(mx64::LED, &[1, 2, 3]).unwrap();
     assert_eq!(leds, [Ok(1), Ok(1), Ok(0)]);
     assert_eq!(bus.read(3, mx64::GOAL_POSITION).unwrap(), 777);
+}
+
+/// A split-phase sync read on the virtual clock: the request goes out at once, nothing is
+/// waited for, the replies are taken at later polls as they reach the host (after the adapter's
+/// latency), and a write sent meanwhile waits only until the replies have left the wire.
+#[test]
+fn a_started_read_is_gathered_at_later_polls_and_writes_wait_only_for_the_wire() {
+    let latency = Duration::from_millis(1);
+    let mut bus = sim_bus(&[1, 2, 3]);
+    bus.port_mut().set_host_latency(latency);
+    let t = bus.timing();
+    let goals = [(1u8, 1100i32), (2, 1200), (3, 1300)];
+    bus.sync_write(mx64::GOAL_POSITION, &goals).unwrap();
+    let ids = [1u8, 2, 3];
+    let (addr, len) = (mx64::GOAL_POSITION.address, 4u16);
+    let blocking = bus.sync_read_bytes(addr, len, &ids).unwrap();
+
+    let start = bus.port().now();
+    bus.start_sync_read(addr, len, &ids).unwrap();
+    let request = timing::sync_read_len(3);
+    // Sending took the request's wire time on the simulated wire, nothing more.
+    assert_eq!(bus.port().now() - start, timing::wire_time(request, BAUD));
+    assert!(bus.read_pending());
+    let (mut data, mut res) = ([0u8; 12], [Err(ReplyError::Timeout(Duration::ZERO)); 3]);
+    assert!(!bus.poll_read(&mut data, &mut res).unwrap(), "nothing has arrived");
+    // The next goals go out once the replies are off the wire: their bus time, no latency.
+    let busy = t.bus_time(BAUD, request, 3, 3 * status_len(4));
+    bus.sync_write(mx64::GOAL_POSITION, &goals).unwrap();
+    let write = timing::wire_time(timing::sync_write_len(3, 4), BAUD);
+    assert_eq!(bus.port().now() - start, busy + write);
+    assert!(busy + write < busy + latency, "the write did not wait for the host");
+    assert!(!bus.poll_read(&mut data, &mut res).unwrap(), "still in the adapter");
+    // Once the adapter hands them over, one poll takes them all.
+    bus.port_mut().advance_to(start + busy + latency);
+    assert!(bus.poll_read(&mut data, &mut res).unwrap());
+    assert!(!bus.read_pending());
+    for (i, b) in blocking.iter().enumerate() {
+        assert_eq!(res[i], Ok(Default::default()), "servo {}", ids[i]);
+        assert_eq!(&data[4 * i..4 * i + 4], &b.as_ref().unwrap().data[..]);
+    }
+    assert!(bus.poll_read(&mut data, &mut res).unwrap(), "no read outstanding");
+}
+
+/// A silent servo of a split-phase read is a timeout only once the read's deadline has passed;
+/// the others' replies are kept, and a corrupt reply is told apart.
+#[test]
+fn a_started_read_gives_up_on_a_missing_reply_at_its_deadline() {
+    let mut bus = sim_bus(&[1, 2, 3]);
+    bus.port_mut().set_silent(2, true);
+    let ids = [1u8, 2, 3];
+    let start = bus.port().now();
+    bus.start_sync_read(mx64::PRESENT_POSITION.address, 4, &ids)
+        .unwrap();
+    let request = timing::sync_read_len(3);
+    let wait = bus.deadline(request, 3, 3 * status_len(4));
+    let (mut data, mut res) = ([0u8; 12], [Err(ReplyError::Timeout(Duration::ZERO)); 3]);
+    bus.port_mut()
+        .advance_to(start + wait - Duration::from_micros(1));
+    assert!(!bus.poll_read(&mut data, &mut res).unwrap(), "before the deadline");
+    bus.port_mut().advance_to(start + wait);
+    assert!(bus.poll_read(&mut data, &mut res).unwrap());
+    assert!(res[0].is_ok() && res[2].is_ok(), "{res:?}");
+    assert_eq!(res[1], Err(ReplyError::Timeout(wait)));
+
+    bus.port_mut().set_silent(2, false);
+    bus.port_mut().corrupt_next_replies(1);
+    bus.start_sync_read(mx64::PRESENT_POSITION.address, 4, &ids)
+        .unwrap();
+    bus.port_mut().advance(Duration::from_millis(5));
+    assert!(bus.poll_read(&mut data, &mut res).unwrap());
+    assert!(
+        matches!(res[0], Err(ReplyError::Corrupt(_))),
+        "the first reply was damaged: {res:?}"
+    );
+    assert!(res[1].is_ok() && res[2].is_ok(), "{res:?}");
 }
 
 /// The shortest of three runs of `f`: what the transport takes, without a busy machine's

@@ -150,6 +150,8 @@ pub struct SimBus {
     stats: SimStats,
     /// Replies on their way to the host: when their last byte arrives, and the bytes.
     to_host: VecDeque<(Duration, Vec<u8>)>,
+    /// How long the host's adapter holds a reply after its last byte left the wire.
+    host_latency: Duration,
 }
 
 impl SimBus {
@@ -166,6 +168,28 @@ impl SimBus {
             },
             stats: SimStats::default(),
             to_host: VecDeque::new(),
+            host_latency: Duration::ZERO,
+        }
+    }
+
+    /// The host's USB adapter holds every reply `latency` after its last byte left the wire,
+    /// as an FTDI adapter holds short reads for its latency timer (1 ms set, 16 ms by default):
+    /// the host sees replies that much later, while the wire itself is free again on time.
+    /// On the virtual clock only (the pty front has its own host).
+    pub fn set_host_latency(&mut self, latency: Duration) {
+        self.host_latency = latency;
+    }
+
+    /// The latency set by [`SimBus::set_host_latency`].
+    pub fn host_latency(&self) -> Duration {
+        self.host_latency
+    }
+
+    /// Advance the clock to `at` (simulated time since the start), if it is later than now:
+    /// a host on the virtual clock keeps the servos in step with its own time.
+    pub fn advance_to(&mut self, at: Duration) {
+        if let Some(dt) = at.checked_sub(self.now) {
+            self.advance(dt);
         }
     }
 
@@ -289,15 +313,8 @@ impl SimBus {
         let mut replies = Vec::new();
         self.receive(request, &mut replies);
         for r in replies {
-            let at = self.now + r.delay + wire_time(r.bytes.len(), self.baud);
+            let at = self.now + r.delay + wire_time(r.bytes.len(), self.baud) + self.host_latency;
             self.to_host.push_back((at, r.bytes));
-        }
-    }
-
-    /// Advance the clock to `at`, if it is later than now.
-    fn advance_to(&mut self, at: Duration) {
-        if let Some(dt) = at.checked_sub(self.now) {
-            self.advance(dt);
         }
     }
 
@@ -498,6 +515,27 @@ impl Port for SimBus {
                 Ok(0)
             }
         }
+    }
+
+    fn read_ready(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        self.link_up()?;
+        let now = self.now;
+        match self.to_host.front_mut() {
+            Some((at, bytes)) if *at <= now => {
+                let n = bytes.len().min(buf.len());
+                buf[..n].copy_from_slice(&bytes[..n]);
+                bytes.drain(..n);
+                if bytes.is_empty() {
+                    self.to_host.pop_front();
+                }
+                Ok(n)
+            }
+            _ => Ok(0),
+        }
+    }
+
+    fn wait_until(&mut self, t: Duration) {
+        self.advance_to(t);
     }
 
     fn discard_input(&mut self) -> io::Result<()> {
