@@ -192,11 +192,11 @@ impl<I: Copy> Gather<I> {
         results: &mut [Result<Ack, ReplyError>],
     ) -> bool {
         let mut offset = 0;
-        for i in 0..self.count {
-            let (id, len) = self.entries[i];
+        let entries = self.entries.iter().zip(self.arrived.iter_mut());
+        for ((&(id, len), arrived), result) in entries.zip(results.iter_mut()).take(self.count) {
             let len = usize::from(len);
-            if id == s.id && !self.arrived[i] {
-                results[i] = match s.error.error {
+            if id == s.id && !*arrived {
+                *result = match s.error.error {
                     Some(e) => Err(ReplyError::Refused(e)),
                     None if s.params.len() != len => Err(ReplyError::Length {
                         expected: len,
@@ -209,7 +209,7 @@ impl<I: Copy> Gather<I> {
                         })
                     }
                 };
-                self.arrived[i] = true;
+                *arrived = true;
                 self.pending -= 1;
                 break;
             }
@@ -222,9 +222,9 @@ impl<I: Copy> Gather<I> {
     /// belongs to one of them, the first, whose turn it was.
     fn finish(&mut self, results: &mut [Result<Ack, ReplyError>]) {
         let mut corrupt = self.corrupt.take();
-        for i in 0..self.count {
-            if !self.arrived[i] {
-                results[i] = Err(match corrupt.take() {
+        for (&arrived, result) in self.arrived.iter().zip(results.iter_mut()).take(self.count) {
+            if !arrived {
+                *result = Err(match corrupt.take() {
                     Some(e) => ReplyError::Corrupt(e),
                     None => ReplyError::Timeout(self.wait),
                 });
