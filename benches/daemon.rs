@@ -35,7 +35,7 @@ fn core_tick(c: &mut Criterion) {
     });
     core.reset_to(&[0.0; 4]);
     let mut now = 0u64;
-    let mut sink = |_e| {};
+    let mut sink = |_t, _e| {};
     c.bench_function("control core tick, 4 joints, moving", |b| {
         b.iter(|| {
             now += 1_000_000;
@@ -45,7 +45,7 @@ fn core_tick(c: &mut Criterion) {
                     core.apply(m, None, now, &mut sink);
                 }
             }
-            core.tick(black_box(now), &mut sink);
+            core.advance(black_box(now), &mut sink);
             black_box(core.output(0));
         })
     });

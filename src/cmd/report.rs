@@ -155,9 +155,15 @@ fn text(file: &str, r: &Report) -> String {
     let l = &r.loop_stats;
     let _ = writeln!(
         s,
-        "\nloop: {} ticks, {} overruns, wake-up jitter p99 up to {:.0} us, max {:.0} us; {} log \
-         records dropped",
-        l.ticks, l.overruns, l.jitter_p99_us_max, l.jitter_max_us, l.log_dropped
+        "\nloop: {} ticks, {} late (longest catch-up {:.1} ms), {} overruns, wake-up jitter p99 up \
+         to {:.0} us, max {:.0} us; {} log records dropped",
+        l.ticks,
+        l.late_ticks,
+        l.catch_up_max_ms,
+        l.overruns,
+        l.jitter_p99_us_max,
+        l.jitter_max_us,
+        l.log_dropped
     );
     let _ = writeln!(
         s,

@@ -180,15 +180,29 @@ fn systemd_watchdog() -> Option<Duration> {
     }
 }
 
+/// `part` of `whole` in percent (0 of nothing).
+fn percent(part: u64, whole: u64) -> f64 {
+    if whole == 0 {
+        0.0
+    } else {
+        100.0 * part as f64 / whole as f64
+    }
+}
+
 fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
     let r = &f.report;
     let j = &r.jitter;
     eprintln!(
-        "loop: {} ticks in {:.1} s, {} overruns; wake-up jitter p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; \
+        "loop: {} ticks in {:.1} s, {} late ({:.2} %, longest catch-up {:.1} ms), {} overruns ({:.2} %); \
+         wake-up jitter p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; \
          bus errors {}, timeouts {}; OSC received {}, rejected {}, dropped from outside osc.allow {}; logger CPU {:.1} % of a core, {} records dropped",
         r.ticks,
         f.ran_for.as_secs_f64(),
+        r.late_ticks,
+        percent(r.late_ticks, r.ticks),
+        r.catch_up_max_ns as f64 * 1e-6,
         r.overruns,
+        percent(r.overruns, r.ticks),
         j.p50_us,
         j.p99_us,
         j.p999_us,
@@ -215,6 +229,8 @@ fn report(f: &Finished, json: Option<&std::path::Path>) -> anyhow::Result<()> {
         let v = serde_json::json!({
             "ticks": r.ticks,
             "seconds": f.ran_for.as_secs_f64(),
+            "late_ticks": r.late_ticks,
+            "catch_up_max_ms": r.catch_up_max_ns as f64 * 1e-6,
             "overruns": r.overruns,
             "jitter_p50_us": j.p50_us,
             "jitter_p99_us": j.p99_us,

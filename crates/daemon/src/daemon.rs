@@ -174,7 +174,6 @@ impl Daemon {
 
         let ids: Vec<u8> = cfg.joints.iter().map(|j| j.id).collect();
         let params = SupervisorParams::from_config(&cfg);
-        let rate_hz = cfg.control_loop.rate_hz;
         let rt_priority = if opts.no_realtime { 0 } else { RT_PRIORITY };
         let sim_link = sim
             .as_ref()
@@ -199,7 +198,6 @@ impl Daemon {
                             }
                         });
                     ControlLoop {
-                        rate_hz,
                         rt_priority,
                         sup: Supervisor::new(core, &ids, params),
                         link,

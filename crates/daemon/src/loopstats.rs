@@ -99,12 +99,57 @@ impl JitterHistogram {
     }
 }
 
+/// The late share of the ticks over fixed windows of time, and whether it has crossed a limit:
+/// the host was too busy for the loop. Says so once a run.
+#[derive(Debug, Clone, Copy)]
+pub struct LateWatch {
+    window_ns: u64,
+    limit_permille: u64,
+    start_ns: Option<u64>,
+    ticks: u64,
+    late: u64,
+    said: bool,
+}
+
+impl LateWatch {
+    /// Windows of `window_ns`, the limit `limit_permille` late ticks per thousand.
+    pub fn new(window_ns: u64, limit_permille: u64) -> Self {
+        LateWatch {
+            window_ns,
+            limit_permille,
+            start_ns: None,
+            ticks: 0,
+            late: 0,
+            said: false,
+        }
+    }
+
+    /// A tick at `now_ns`, late or not. When it closes a window whose late share is above the
+    /// limit, the first time in the run: that share, per thousand.
+    pub fn tick(&mut self, now_ns: u64, late: bool) -> Option<u64> {
+        let start = *self.start_ns.get_or_insert(now_ns);
+        self.ticks += 1;
+        self.late += u64::from(late);
+        if now_ns.saturating_sub(start) < self.window_ns {
+            return None;
+        }
+        let permille = self.late * 1000 / self.ticks;
+        let over = self.late * 1000 > self.limit_permille * self.ticks;
+        (self.start_ns, self.ticks, self.late) = (Some(now_ns), 0, 0);
+        (over && !std::mem::replace(&mut self.said, true)).then_some(permille)
+    }
+}
+
 /// The loop's timing over the whole run.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct RunReport {
     /// Ticks run.
     pub ticks: u64,
-    /// Ticks whose work ran past the next deadline.
+    /// Ticks the host woke a sample period or more late (their samples were caught up).
+    pub late_ticks: u64,
+    /// The longest time one tick caught up, ns.
+    pub catch_up_max_ns: u64,
+    /// Ticks whose work ran past the next tick's instant.
     pub overruns: u64,
     /// Wake-up lateness over the run.
     pub jitter: JitterSummary,
@@ -142,6 +187,27 @@ mod tests {
         let s = h.summary();
         assert_eq!(s.max_us, 40_000.0);
         assert_eq!(s.p99_us, 40_000.0);
+    }
+
+    #[test]
+    fn a_late_share_above_the_limit_is_said_once_when_its_window_closes() {
+        const S: u64 = 1_000_000_000;
+        let mut w = LateWatch::new(10 * S, 10);
+        // 1 % exactly over the first window: not above the limit.
+        let mut said = Vec::new();
+        for k in 0..=10_000u64 {
+            if let Some(p) = w.tick(k * S / 1000, k % 100 == 50) {
+                said.push(p);
+            }
+        }
+        assert!(said.is_empty(), "{said:?}");
+        // 3 % over the next: said, with its share; the window after says nothing more.
+        for k in 10_001..=30_000u64 {
+            if let Some(p) = w.tick(k * S / 1000, k % 100 < 3) {
+                said.push(p);
+            }
+        }
+        assert_eq!(said, [30]);
     }
 
     #[test]

@@ -74,7 +74,7 @@ impl Arm {
 
     fn send(&mut self, c: Command) {
         let ev = &mut self.events;
-        self.core.apply(c, None, self.now, &mut |e| ev.push(e));
+        self.core.apply(c, None, self.now, &mut |_, e| ev.push(e));
     }
 
     fn joint(&self, name: &str) -> JointIndex {
@@ -91,7 +91,7 @@ impl Arm {
         let mut out = Vec::with_capacity(ms as usize);
         for _ in 0..ms {
             let ev = &mut self.events;
-            self.core.tick(self.now, &mut |e| ev.push(e));
+            self.core.advance(self.now, &mut |_, e| ev.push(e));
             for (id, joint) in [(1u8, 0usize), (2, 1)] {
                 let goal = table::rad_to_ticks(self.core.output(joint).goal).unwrap();
                 self.bus

@@ -498,7 +498,7 @@ fn a_cable_pulled_during_the_exit_ends_the_run() {
 }
 
 #[test]
-fn a_state_read_too_long_for_one_tick_is_split_into_groups_on_successive_ticks() {
+fn a_state_read_too_long_for_one_tick_is_split_into_groups_spread_over_the_cycle() {
     // At 2 Mbps two servos' state blocks fit a tick beside the goal write, four do not.
     let cfg = config(|t| {
         t.replacen("baud = 4000000", "baud = 2000000", 1).replacen(
@@ -518,13 +518,15 @@ fn a_state_read_too_long_for_one_tick_is_split_into_groups_on_successive_ticks()
             .map(|(t, _)| *t)
             .collect()
     };
-    // Every servo read at 100 Hz; the first pair on one tick, the second on the next.
+    // Every servo read at 100 Hz, each pair in one read, the second pair half a cycle after
+    // the first.
     let (a, b) = (times(0), times(2));
     assert_eq!((a.len(), b.len()), (100, 100));
     assert_eq!(times(1), a);
     assert_eq!(times(3), b);
     assert!(
-        a.iter().zip(&b).all(|(x, y)| y - x == 1_000_000),
+        a.iter().zip(&b).all(|(x, y)| y - x == 5_000_000),
         "{a:?} {b:?}"
     );
+    assert!(a.windows(2).all(|w| w[1] - w[0] == 10_000_000), "{a:?}");
 }

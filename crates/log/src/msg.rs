@@ -110,7 +110,14 @@ impl LogMessage for ContactMsg {
 pub struct StatsMsg {
     /// Control ticks run since start.
     pub ticks: u64,
-    /// Ticks that missed their deadline since start.
+    /// Ticks the host woke a sample period or more late since start: the core caught up the
+    /// samples they missed, so motion kept its timing (0 in logs from before it was counted).
+    #[serde(default)]
+    pub late_ticks: u64,
+    /// The longest time one tick caught up since start, ms.
+    #[serde(default)]
+    pub catch_up_max_ms: f64,
+    /// Ticks whose work ran past the next tick's instant since start.
     pub overruns: u64,
     /// Median tick wake-up jitter (microseconds).
     pub jitter_p50_us: f64,
@@ -551,6 +558,8 @@ mod tests {
             }),
             case(StatsMsg {
                 ticks: 1000,
+                late_ticks: 4,
+                catch_up_max_ms: 3.0,
                 overruns: 1,
                 jitter_p50_us: 3.0,
                 jitter_p99_us: 20.0,

@@ -61,7 +61,11 @@ pub struct LoopStats {
     pub stats_messages: u64,
     /// Control ticks.
     pub ticks: u64,
-    /// Ticks whose work ran past the next deadline.
+    /// Ticks the host woke a sample period or more late (their samples were caught up).
+    pub late_ticks: u64,
+    /// The longest time one tick caught up, ms.
+    pub catch_up_max_ms: f64,
+    /// Ticks whose work ran past the next tick's instant.
     pub overruns: u64,
     /// The largest one-second p99 of the wake-up lateness (us).
     pub jitter_p99_us_max: f64,
@@ -135,6 +139,8 @@ pub fn analyse(run: &Run) -> Report {
     let loop_stats = LoopStats {
         stats_messages: run.stats.len() as u64,
         ticks: last.map_or(0, |s| s.ticks),
+        late_ticks: last.map_or(0, |s| s.late_ticks),
+        catch_up_max_ms: last.map_or(0.0, |s| s.catch_up_max_ms),
         overruns: last.map_or(0, |s| s.overruns),
         jitter_p99_us_max: max_of(|s| s.jitter_p99_us),
         jitter_max_us: max_of(|s| s.jitter_max_us),

@@ -18,6 +18,8 @@ fn ns(ms: u64) -> u64 {
 fn stats(ticks: u64, p99: f64, max: f64) -> StatsMsg {
     StatsMsg {
         ticks,
+        late_ticks: ticks / 100,
+        catch_up_max_ms: ticks as f64 / 1000.0,
         overruns: ticks / 1000,
         jitter_p50_us: 50.0,
         jitter_p99_us: p99,
@@ -137,6 +139,7 @@ fn notes_counts_faults_and_rejections() {
     assert_eq!(n.lateness_s, 0.003);
     let l = &r.loop_stats;
     assert_eq!((l.stats_messages, l.ticks, l.overruns), (6, 6000, 6));
+    assert_eq!((l.late_ticks, l.catch_up_max_ms), (60, 6.0));
     assert_eq!((l.jitter_p99_us_max, l.jitter_max_us), (106.0, 899.0));
     assert_eq!(
         (r.bus.bus_errors, r.bus.timeouts, r.bus.sim_stalls),

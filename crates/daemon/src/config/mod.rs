@@ -159,6 +159,10 @@ pub struct LoopConfig {
     /// State rate (Hz): one sync read every `rate_hz / state_hz` ticks; divides `rate_hz`;
     /// default 200.
     pub state_hz: u32,
+    /// The longest gap between two ticks the core catches up (ms, 10..=1000; default 250):
+    /// after a longer stall of the host every joint is held where it is, rather than play a
+    /// move whose shaping has gone out of step with the arm.
+    pub max_gap_ms: u32,
 }
 
 impl LoopConfig {

@@ -45,6 +45,7 @@ pub(super) struct RawBus {
 pub(super) struct RawLoop {
     pub rate_hz: Option<S<i64>>,
     pub state_hz: Option<S<i64>>,
+    pub max_gap_ms: Option<S<i64>>,
 }
 
 /// `[osc]`.

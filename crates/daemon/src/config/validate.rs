@@ -196,9 +196,9 @@ impl Ctx<'_> {
 
     fn control_loop(&self, raw: &RawConfig) -> Result<LoopConfig> {
         let t = raw.control_loop.as_ref().map_or(0..0, |l| l.span());
-        let (rate, state) = raw.control_loop.as_ref().map_or((None, None), |l| {
+        let (rate, state, gap) = raw.control_loop.as_ref().map_or((None, None, None), |l| {
             let l = l.get_ref();
-            (l.rate_hz.clone(), l.state_hz.clone())
+            (l.rate_hz.clone(), l.state_hz.clone(), l.max_gap_ms.clone())
         });
         let rate_hz: u32 = self.int(
             "loop.rate_hz",
@@ -228,7 +228,17 @@ impl Ctx<'_> {
                 ),
             ));
         }
-        Ok(LoopConfig { rate_hz, state_hz })
+        let max_gap_ms = self.int(
+            "loop.max_gap_ms",
+            or_default(&gap, 250, &t),
+            10..=1000,
+            " ms",
+        )?;
+        Ok(LoopConfig {
+            rate_hz,
+            state_hz,
+            max_gap_ms,
+        })
     }
 
     fn addr(&self, key: &str, (v, span): (String, Range<usize>)) -> Result<SocketAddr> {

@@ -2,6 +2,13 @@
 //! allocation after construction, so it runs identically in the 1 kHz thread, in tests on a
 //! virtual clock and in benchmarks.
 //!
+//! Everything that moves follows the monotonic clock, not the count of ticks that ran: the core
+//! computes its output sample by sample on the [`SampleClock`] grid, and each call steps every
+//! sample from the last one computed up to the present one ([`ControlCore::advance`]), each at
+//! its own instant (timetagged commands, note actions and strike holds included), so a tick
+//! the host woke late writes the goal of the present instant, as if no tick had been lost. A gap
+//! longer than `loop.max_gap_ms` is not caught up: every joint is held and the fault said.
+//!
 //! Per joint: a constant-velocity [`Ramp`] makes the unshaped reference, a [`StreamingShaper`]
 //! shapes it (live enable and redesign without a jump), and the result is clamped to the joint's
 //! hard limits intersected with the servo's own. Notes are scheduled so that the stick *meets the
@@ -21,6 +28,7 @@ use shaper::{Impulses, Split, StreamingShaper};
 use super::contact::{Awaited, Contacts, Sample};
 use super::event::{Fault, JointIx, RtEvent};
 use super::ramp::Ramp;
+use super::samples::SampleClock;
 use super::schedule::{Action, ClockOffset, Landing, Schedule};
 use crate::command::{Command, DesignParams, Note, ShaperDesign};
 use crate::config::{self, Config, JointIndex, ShaperSchedule, ShaperType};
@@ -122,9 +130,18 @@ impl JointCore {
     }
 }
 
+/// Where the event sink of the core's public calls is told each event's instant (core ns).
+pub type Emit<'a> = dyn FnMut(u64, RtEvent) + 'a;
+
 /// The deterministic control core of the daemon.
 pub struct ControlCore {
     dt: f64,
+    samples: SampleClock,
+    /// The next sample to compute; `None` until the first call after a reset anchors it at the
+    /// present sample.
+    next_sample: Option<u64>,
+    /// The most samples one call catches up (`loop.max_gap_ms`).
+    max_gap: u64,
     joints: Vec<JointCore>,
     notes: Vec<config::Note>,
     schedule: Schedule,
@@ -213,8 +230,12 @@ impl ControlCore {
                 j.active = j.design;
             }
         }
+        let samples = SampleClock::new(cfg.control_loop.rate_hz);
         Ok(ControlCore {
-            dt: 1.0 / rate,
+            dt: samples.period_s(),
+            samples,
+            next_sample: None,
+            max_gap: samples.samples_in_ms(cfg.control_loop.max_gap_ms),
             joints,
             notes: cfg.notes.clone(),
             schedule: Schedule::new(),
@@ -229,6 +250,11 @@ impl ControlCore {
     /// records with the same one).
     pub fn clock(&self) -> ClockOffset {
         self.clock
+    }
+
+    /// The sample grid the core computes on (the control thread sleeps to it).
+    pub fn samples(&self) -> SampleClock {
+        self.samples
     }
 
     /// Number of joints.
@@ -298,17 +324,20 @@ impl ControlCore {
         for j in &mut self.joints {
             j.strike_free_ns = 0;
         }
+        // The servos were not driven meanwhile: the next call starts the grid afresh.
+        self.next_sample = None;
     }
 
-    /// A state reading of `joint` at core time `t_ns`: plays the note whose stick it shows on
-    /// the drum's head (`/arm/note/played` with the lateness at contact).
+    /// A state reading of `joint` at core time `t_ns` (when the servo was asked): plays the note
+    /// whose stick it shows on the drum's head (`/arm/note/played` with the lateness at
+    /// contact).
     pub fn observe(
         &mut self,
         joint: usize,
         t_ns: u64,
         position: f64,
         velocity: f64,
-        emit: &mut dyn FnMut(RtEvent),
+        emit: &mut Emit<'_>,
     ) {
         let sample = Sample {
             t_ns,
@@ -316,7 +345,7 @@ impl ControlCore {
             velocity,
         };
         if let Some(met) = self.contacts.observe(joint as JointIx, sample) {
-            emit(RtEvent::NotePlayed {
+            emit(t_ns, RtEvent::NotePlayed {
                 note: self.notes[usize::from(met.note)].note,
                 lateness_s: met.lateness_s,
             });
@@ -625,27 +654,34 @@ impl ControlCore {
         }
     }
 
-    /// Apply one command arriving at core time `now` (in the control thread: no allocation).
-    /// `at_unix_ns` is its timetag: a note's is when its strike lands; any other command with a
-    /// future one is held until then (see [`Self::apply_due`]). Returns the torque switch a
-    /// [`Command::Torque`] asks for, which is the bus's business, not the core's.
+    /// Apply one command arriving at core time `now` (in the control thread: no allocation):
+    /// the samples before the present one are stepped first, so that it takes effect at the
+    /// present sample, as if no tick had been lost. `at_unix_ns` is its timetag: a note's is
+    /// when its strike lands; any other command with a future one is held until its sample.
+    /// Returns the last torque switch asked for meanwhile (a held one that came due, or a
+    /// [`Command::Torque`]), which is the bus's business, not the core's.
     pub fn apply(
         &mut self,
         command: Command,
         at_unix_ns: Option<u64>,
         now: u64,
-        emit: &mut dyn FnMut(RtEvent),
+        emit: &mut Emit<'_>,
     ) -> Option<bool> {
+        let present = self.samples.index_at(now);
+        let (_, mut torque) = self.step_until(present, false, emit);
+        let now = self.samples.time_of(present);
+        let mut emit = |e| emit(now, e);
+        let emit = &mut emit;
         let at = at_unix_ns.map(|u| self.clock.to_core(u));
         if let Command::Note(n) = command {
             self.note(n, at, now, emit);
-            return None;
+            return torque;
         }
         let Some(at) = at else {
-            return self.run(command, now, emit);
+            return self.run(command, now, emit).or(torque);
         };
         if at > now && self.schedule.hold(at, command) {
-            return None;
+            return torque;
         }
         // Due already, or (never while the OSC side keeps to the capacity) no slot left.
         self.released += 1;
@@ -654,20 +690,58 @@ impl ControlCore {
                 joint: None,
                 fault: Fault::TimetagQueueFull,
             });
-            return None;
+            return torque;
         }
-        self.run(command, now, emit)
+        torque = self.run(command, now, emit).or(torque);
+        torque
     }
 
-    /// Run the held commands due at core time `now`, in time order. Returns the last torque
-    /// switch among them.
-    pub fn apply_due(&mut self, now: u64, emit: &mut dyn FnMut(RtEvent)) -> Option<bool> {
-        let mut torque = None;
-        while let Some(command) = self.schedule.pop_held(now) {
-            self.released += 1;
-            torque = self.run(command, now, emit).or(torque);
+    /// Step every sample from the last one computed up to the one due at core time `now`, each
+    /// at its instant: held commands and note actions due, ramps and shapers, strike holds.
+    /// Returns what was done: the samples stepped and the last torque switch a held command
+    /// asked for. Read the outputs with [`Self::outputs`].
+    pub fn advance(&mut self, now: u64, emit: &mut Emit<'_>) -> Advanced {
+        let (samples, torque) = self.step_until(self.samples.index_at(now), true, emit);
+        Advanced { samples, torque }
+    }
+
+    /// Step the samples before the `present` one (and it too, with `with_present`); a gap
+    /// longer than `loop.max_gap_ms` is skipped instead, every joint held and the fault said.
+    /// Returns how many were stepped and the last torque switch of a held command that came
+    /// due.
+    fn step_until(
+        &mut self,
+        present: u64,
+        with_present: bool,
+        emit: &mut Emit<'_>,
+    ) -> (u64, Option<bool>) {
+        let until = present + u64::from(with_present);
+        let next = *self.next_sample.get_or_insert(present);
+        let mut from = next;
+        if present.saturating_sub(next) > self.max_gap {
+            // The host stalled too long: a shaped move resumed now would no longer be the one
+            // planned for the mount. Hold everything from the present sample on.
+            let t = self.samples.time_of(present);
+            let ms = (present - next) * 1000 / u64::from(self.samples.rate_hz());
+            self.stop();
+            emit(
+                t,
+                RtEvent::Fault {
+                    joint: None,
+                    fault: Fault::HostStalled {
+                        ms: ms.min(u64::from(u32::MAX)) as u32,
+                    },
+                },
+            );
+            from = present;
         }
-        torque
+        let mut torque = None;
+        for k in from..until {
+            let t = self.samples.time_of(k);
+            torque = self.step(t, &mut |e| emit(t, e)).or(torque);
+        }
+        self.next_sample = Some(until.max(from));
+        (until.saturating_sub(from), torque)
     }
 
     fn run(&mut self, command: Command, now: u64, emit: &mut dyn FnMut(RtEvent)) -> Option<bool> {
@@ -700,9 +774,15 @@ impl ControlCore {
         None
     }
 
-    /// Advance one tick at core time `now_ns`: run what the schedule has due, step every ramp and
-    /// shaper, clamp. Returns nothing: read [`Self::outputs`].
-    pub fn tick(&mut self, now_ns: u64, emit: &mut dyn FnMut(RtEvent)) {
+    /// Compute the sample at core time `now_ns`: run the held commands and note actions due,
+    /// step every ramp and shaper, clamp. Returns the last torque switch a held command asked
+    /// for.
+    fn step(&mut self, now_ns: u64, emit: &mut dyn FnMut(RtEvent)) -> Option<bool> {
+        let mut torque = None;
+        while let Some(command) = self.schedule.pop_held(now_ns) {
+            self.released += 1;
+            torque = self.run(command, now_ns, emit).or(torque);
+        }
         while let Some(action) = self.schedule.pop_due(now_ns) {
             self.run_action(action, emit);
         }
@@ -738,6 +818,7 @@ impl ControlCore {
                 j.ramp.retarget(l.up, v);
             }
         }
+        torque
     }
 
     fn run_action(&mut self, action: Action, emit: &mut dyn FnMut(RtEvent)) {
@@ -804,6 +885,15 @@ impl ControlCore {
     }
 }
 
+/// What one [`ControlCore::advance`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Advanced {
+    /// Samples computed: 1 for a tick on time, more for one the host woke late.
+    pub samples: u64,
+    /// The last torque switch a held command asked for.
+    pub torque: Option<bool>,
+}
+
 /// An angle in whole milliradians, for a fault (which stays `Eq`); NaN (never measured) as 0.
 fn mrad(angle: f64) -> i32 {
     if angle.is_finite() {
@@ -847,8 +937,7 @@ mod tests {
         let mut outs = Vec::new();
         for k in 0..ticks {
             let now = (from_ms + k) * MS;
-            c.apply_due(now, &mut |e| events.push(e));
-            c.tick(now, &mut |e| events.push(e));
+            c.advance(now, &mut |_, e| events.push(e));
             outs.push(c.output(0));
         }
         outs
@@ -1029,7 +1118,7 @@ mod tests {
                 .last
                 .map_or(0.0, |(t0, p0)| (p - p0) / ((t - t0) as f64 * 1e-9));
             self.last = Some((t, p));
-            c.observe(stick, t, p, v, &mut |e| ev.push(e));
+            c.observe(stick, t, p, v, &mut |_, e| ev.push(e));
         }
     }
 
@@ -1054,13 +1143,13 @@ mod tests {
             Command::note(&cfg, 38, 100).unwrap(),
             Some(UNIX0 + 2000 * MS),
             0,
-            &mut |e| ev.push(e),
+            &mut |_, e| ev.push(e),
         );
         let stick = cfg.joint_index("stick").unwrap().get();
         let mut servo = StickServo::new(30, 0.5);
         let mut command_at_contact = None;
         for k in 0..3000u64 {
-            c.tick(k * MS, &mut |e| ev.push(e));
+            c.advance(k * MS, &mut |_, e| ev.push(e));
             if command_at_contact.is_none() && c.output(stick).shaped >= 0.5 {
                 command_at_contact = Some(k);
             }
@@ -1099,7 +1188,7 @@ mod tests {
         let stick = cfg.joint_index("stick").unwrap().get();
         let mut servo = StickServo::new(30, 0.5);
         for k in 0..3000u64 {
-            c.tick(k * MS, &mut |e| ev.push(e));
+            c.advance(k * MS, &mut |_, e| ev.push(e));
             servo.tick(&mut c, stick, k, &mut ev);
         }
         let played = played(&ev);
@@ -1116,7 +1205,7 @@ mod tests {
         let stick = cfg.joint_index("stick").unwrap().get();
         let mut servo = StickServo::new(0, 0.5);
         for k in 0..2000u64 {
-            c.tick(k * MS, &mut |e| ev.push(e));
+            c.advance(k * MS, &mut |_, e| ev.push(e));
             servo.tick(&mut c, stick, k, &mut ev);
         }
         let played = played(&ev);
@@ -1167,7 +1256,7 @@ mod tests {
         let mut servo = StickServo::new(0, 0.42);
         let mut left = None;
         for k in 0..4000u64 {
-            c.tick(k * MS, &mut |e| ev.push(e));
+            c.advance(k * MS, &mut |_, e| ev.push(e));
             if k > 1000 && left.is_none() && c.output(0).reference > -0.3 {
                 left = Some(k);
             }
@@ -1203,7 +1292,7 @@ mod tests {
         let stick = cfg.joint_index("stick").unwrap().get();
         let mut servo = StickServo::new(0, 0.5);
         for k in 0..3000u64 {
-            c.tick(k * MS, &mut |e| ev.push(e));
+            c.advance(k * MS, &mut |_, e| ev.push(e));
             servo.tick(&mut c, stick, k, &mut ev);
         }
         let played = played(&ev);
@@ -1225,7 +1314,7 @@ mod tests {
         let stick = cfg.joint_index("stick").unwrap().get();
         let mut servo = StickServo::new(0, 0.43);
         for k in 0..2000u64 {
-            c.tick(k * MS, &mut |e| ev.push(e));
+            c.advance(k * MS, &mut |_, e| ev.push(e));
             servo.tick(&mut c, stick, k, &mut ev);
         }
         assert_eq!(played(&ev), vec![]);
@@ -1258,7 +1347,7 @@ mod tests {
             Command::move_to(&cfg, sh, 1.5, None).unwrap(),
             None,
             0,
-            &mut |e| ev.push(e),
+            &mut |_, e| ev.push(e),
         );
         let outs = run(&mut c, 0, 2000, &mut ev);
         assert!(outs.iter().all(|o| o.goal <= 0.5 && o.goal >= -0.5));
@@ -1289,7 +1378,7 @@ mod tests {
         let sh = cfg.joint_index("shoulder").unwrap();
         let mv = Command::move_to(&cfg, sh, 0.5, None).unwrap();
         assert_eq!(
-            c.apply(mv, Some(UNIX0 + 300 * MS), 0, &mut |e| ev.push(e)),
+            c.apply(mv, Some(UNIX0 + 300 * MS), 0, &mut |_, e| ev.push(e)),
             None
         );
         assert_eq!(c.released(), 0);
@@ -1300,7 +1389,7 @@ mod tests {
         assert!((outs[300].reference - 3.45e-3).abs() < 1e-12);
         assert_eq!(c.released(), 1);
         // A timetag already past runs at once (and counts as released).
-        c.apply(mv, Some(UNIX0 + 10 * MS), 600 * MS, &mut |e| ev.push(e));
+        c.apply(mv, Some(UNIX0 + 10 * MS), 600 * MS, &mut |_, e| ev.push(e));
         assert_eq!(c.released(), 2);
     }
 
@@ -1308,13 +1397,13 @@ mod tests {
     fn a_held_torque_switch_is_returned_when_due_and_stop_drops_what_waits() {
         let (mut c, _) = core();
         let mut ev = Vec::new();
-        let mut emit = |e| ev.push(e);
+        let mut emit = |_, e| ev.push(e);
         assert_eq!(
             c.apply(Command::Torque(false), Some(UNIX0 + 10 * MS), 0, &mut emit),
             None
         );
-        assert_eq!(c.apply_due(9 * MS, &mut emit), None);
-        assert_eq!(c.apply_due(10 * MS, &mut emit), Some(false));
+        assert_eq!(c.advance(9 * MS, &mut emit).torque, None);
+        assert_eq!(c.advance(10 * MS, &mut emit).torque, Some(false));
         // Held, then dropped by a stop: they are released too (the OSC side's count).
         for k in 1..=3 {
             c.apply(
@@ -1344,7 +1433,7 @@ mod tests {
     fn a_timetagged_command_beyond_the_schedulers_room_is_dropped_and_reported() {
         let (mut c, _) = core();
         let mut ev = Vec::new();
-        let mut emit = |e| ev.push(e);
+        let mut emit = |_, e| ev.push(e);
         for _ in 0..=crate::control::schedule::HELD {
             c.apply(Command::Home, Some(UNIX0 + 100 * MS), 0, &mut emit);
         }
@@ -1365,13 +1454,13 @@ mod tests {
             Command::shaper_type(sh, ShaperType::Zv),
             Some(UNIX0 + 200 * MS),
             0,
-            &mut |e| ev.push(e),
+            &mut |_, e| ev.push(e),
         );
         c.apply(
             Command::shaper_design(&cfg, sh, ShaperType::Zvd, 8.5, 0.12).unwrap(),
             Some(UNIX0 + 100 * MS),
             0,
-            &mut |e| ev.push(e),
+            &mut |_, e| ev.push(e),
         );
         run(&mut c, 0, 300, &mut ev);
         assert_eq!(shaper_changes(&ev), [("zvd", 8.5, 0.12), ("zv", 8.5, 0.12)]);
@@ -1390,7 +1479,7 @@ mod tests {
         let mut ev = Vec::new();
         let elbow = cfg.joint_index("elbow").unwrap();
         let e = Some(elbow.get() as JointIx);
-        let mut emit = |e| ev.push(e);
+        let mut emit = |_, e| ev.push(e);
         // The elbow has no shaper: neither a type alone nor an enable can apply.
         c.apply(
             Command::shaper_type(elbow, ShaperType::Zv),
@@ -1450,13 +1539,13 @@ mod tests {
             Command::shaper_design(&cfg, sh, ShaperType::Zv, 8.5, 0.12).unwrap(),
             None,
             200 * MS,
-            &mut |e| ev.push(e),
+            &mut |_, e| ev.push(e),
         );
         c.publish(&t);
         assert_eq!(t.shaper(sh), (1, before), "published before it took effect");
         let mut k = 200;
         while c.active_shaper(sh) == before {
-            c.tick(k * MS, &mut |e| ev.push(e));
+            c.advance(k * MS, &mut |_, e| ev.push(e));
             k += 1;
             assert!(k < 10_000, "never took effect");
         }
@@ -1476,7 +1565,7 @@ mod tests {
         run(&mut c, k, 3000, &mut ev);
         assert!(!c.active_shaper(sh).enabled);
         let ei = Command::shaper_design(&cfg, sh, ShaperType::Ei, 8.0, 0.1).unwrap();
-        c.apply(ei, None, 0, &mut |e| ev.push(e));
+        c.apply(ei, None, 0, &mut |_, e| ev.push(e));
         assert_eq!(c.active_shaper(sh).kind, Some(ShaperType::Ei));
     }
 }

@@ -1,11 +1,13 @@
-//! [`ServoLink`] over the Dynamixel transport: the same code drives a U2D2 on hardware and the
-//! simulator's pseudo-terminal under `--sim`.
+//! [`ServoLink`] over the Dynamixel transport: the same code drives a U2D2 on hardware, the
+//! simulator's pseudo-terminal under `--sim`, and the simulated bus on a virtual clock in tests
+//! ([`DxlLink::on_bus`]), byte for byte.
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
-use dynamixel::serial::Serial;
+use dynamixel::port::Port;
+use dynamixel::serial::{self, Serial};
 use dynamixel::sim::StallMeter;
 use dynamixel::table::{self, mx64};
 use dynamixel::transport::{Ack, Bus, BusError, ReplyError, Timing};
@@ -16,34 +18,46 @@ use crate::config::{STATE_ADDRESS, STATE_BYTES as STATE_LEN};
 /// Most servos read in one sync read.
 const MAX_SERVOS: usize = crate::config::MAX_JOINTS;
 
+/// How a link opens its bus the first time: the bus and its adapter's latency (us), if known.
+type Opener<P> = Box<dyn FnMut() -> Result<(Bus<P>, Option<u32>), BusError> + Send>;
+
 /// The Dynamixel bus as the control thread's [`ServoLink`].
-pub struct DxlLink {
-    path: PathBuf,
-    baud: u32,
-    timing: Timing,
+pub struct DxlLink<P: Port = Serial> {
+    /// `None` for a bus given open ([`DxlLink::on_bus`]).
+    opener: Option<Opener<P>>,
     /// `None` until [`ServoLink::open`] first succeeds.
-    bus: Option<Bus<Serial>>,
+    bus: Option<Bus<P>>,
+    latency_us: Option<u32>,
     data: [u8; STATE_LEN as usize * MAX_SERVOS],
     acks: [Result<Ack, ReplyError>; MAX_SERVOS],
+    /// The state read out: how many servos, and when it was sent (wall clock, for the stall
+    /// meter).
+    asked: Option<(usize, Instant)>,
     /// Under `--sim`, the simulator's stalls: a deadline that ran out while it was stalled is
     /// [`LinkError::SimulatorStall`], not [`LinkError::Timeout`]. `None` on hardware, where
     /// every late reply is the servo's.
     sim_stalls: Option<Arc<StallMeter>>,
 }
 
-impl DxlLink {
-    /// A link to the port at `path`, not opened yet: the control thread opens it, so that
-    /// starting the daemon does not wait for a port that is not there.
+impl DxlLink<Serial> {
+    /// A link to the serial port at `path`, not opened yet: the control thread opens it, so that
+    /// starting the daemon does not wait for a port that is not there. The reply deadlines allow
+    /// for the adapter's FTDI latency timer when it is longer than `timing`'s USB allowance.
     pub fn new(path: PathBuf, baud: u32, timing: Timing) -> Self {
-        Self {
-            path,
-            baud,
-            timing,
-            bus: None,
-            data: [0; STATE_LEN as usize * MAX_SERVOS],
-            acks: [Ok(Ack::default()); MAX_SERVOS],
-            sim_stalls: None,
-        }
+        let opener: Opener<Serial> = Box::new(move || {
+            let latency_ms = serial::latency_timer(&path).ok().flatten();
+            let mut timing = timing;
+            if let Some(ms) = latency_ms {
+                let held = Duration::from_millis(u64::from(ms) + 1);
+                timing.usb_allowance = timing.usb_allowance.max(held);
+            }
+            let port = Serial::open(&path, baud).map_err(|source| BusError::Open {
+                port: path.display().to_string(),
+                source,
+            })?;
+            Ok((Bus::new(port, timing), latency_ms.map(|ms| ms * 1000)))
+        });
+        Self::with(Some(opener), None)
     }
 
     /// The link to a simulator in this process whose serving thread `stalls` measures: its
@@ -51,6 +65,33 @@ impl DxlLink {
     pub fn with_simulator(mut self, stalls: Arc<StallMeter>) -> Self {
         self.sim_stalls = Some(stalls);
         self
+    }
+}
+
+impl<P: Port> DxlLink<P> {
+    /// A link over a bus already open (the simulated bus on a virtual clock): opening it again
+    /// after a loss reopens that port.
+    pub fn on_bus(bus: Bus<P>, latency_us: Option<u32>) -> Self {
+        let mut link = Self::with(None, Some(bus));
+        link.latency_us = latency_us;
+        link
+    }
+
+    fn with(opener: Option<Opener<P>>, bus: Option<Bus<P>>) -> Self {
+        Self {
+            opener,
+            bus,
+            latency_us: None,
+            data: [0; STATE_LEN as usize * MAX_SERVOS],
+            acks: [Ok(Ack::default()); MAX_SERVOS],
+            asked: None,
+            sim_stalls: None,
+        }
+    }
+
+    /// The bus, once open (to look at a simulated bus, or advance its clock).
+    pub fn bus_mut(&mut self) -> Option<&mut Bus<P>> {
+        self.bus.as_mut()
     }
 
     /// `error` of a transaction begun at `since`, a timeout excused when the simulator stalled
@@ -74,7 +115,7 @@ impl DxlLink {
     }
 
     /// The open bus, or [`LinkError::Disconnected`] before it was opened.
-    fn bus(&mut self) -> Result<&mut Bus<Serial>, LinkError> {
+    fn bus(&mut self) -> Result<&mut Bus<P>, LinkError> {
         self.bus.as_mut().ok_or(LinkError::Disconnected)
     }
 
@@ -92,6 +133,22 @@ impl DxlLink {
         self.bus()?
             .sync_write(reg, &values[..ids.len()])
             .map_err(|e| link_error(&e))
+    }
+
+    /// The outcomes of the last state read, `n` servos asked at `since`, into `out`.
+    fn decode_states(
+        &self,
+        n: usize,
+        since: Instant,
+        out: &mut [Result<ServoReading, LinkError>],
+    ) {
+        let len = usize::from(STATE_LEN);
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            *o = match &self.acks[i] {
+                Ok(ack) => Ok(decode_state(&self.data[i * len..(i + 1) * len], ack.alert)),
+                Err(e) => Err(self.classify(since, reply_error(e))),
+            };
+        }
     }
 }
 
@@ -129,7 +186,7 @@ pub fn decode_state(block: &[u8], alert: bool) -> ServoReading {
     }
 }
 
-impl ServoLink for DxlLink {
+impl<P: Port> ServoLink for DxlLink<P> {
     fn write_goals(&mut self, goals: &[(u8, i32)]) -> Result<(), LinkError> {
         self.bus()?
             .sync_write(mx64::GOAL_POSITION, goals)
@@ -144,6 +201,7 @@ impl ServoLink for DxlLink {
         let n = ids.len();
         let len = usize::from(STATE_LEN);
         let since = Instant::now();
+        self.asked = None;
         let bus = self.bus.as_mut().ok_or(LinkError::Disconnected)?;
         bus.sync_read_bytes_into(
             STATE_ADDRESS,
@@ -153,13 +211,41 @@ impl ServoLink for DxlLink {
             &mut self.acks[..n],
         )
         .map_err(|e| link_error(&e))?;
-        for (i, o) in out.iter_mut().enumerate().take(n) {
-            *o = match &self.acks[i] {
-                Ok(ack) => Ok(decode_state(&self.data[i * len..(i + 1) * len], ack.alert)),
-                Err(e) => Err(self.classify(since, reply_error(e))),
-            };
-        }
+        self.decode_states(n, since, out);
         Ok(())
+    }
+
+    fn request_states(&mut self, ids: &[u8]) -> Result<(), LinkError> {
+        self.asked = None;
+        let since = Instant::now();
+        self.bus()?
+            .start_sync_read(STATE_ADDRESS, STATE_LEN, ids)
+            .map_err(|e| link_error(&e))?;
+        self.asked = Some((ids.len(), since));
+        Ok(())
+    }
+
+    fn collect_states(
+        &mut self,
+        out: &mut [Result<ServoReading, LinkError>],
+    ) -> Result<bool, LinkError> {
+        let Some((n, since)) = self.asked else {
+            return Ok(true);
+        };
+        let len = usize::from(STATE_LEN);
+        let bus = self.bus.as_mut().ok_or(LinkError::Disconnected)?;
+        let over = bus
+            .poll_read(&mut self.data[..n * len], &mut self.acks[..n])
+            .map_err(|e| link_error(&e))?;
+        if over {
+            self.asked = None;
+            self.decode_states(n, since, out);
+        }
+        Ok(over)
+    }
+
+    fn adapter_latency_us(&self) -> Option<u32> {
+        self.latency_us
     }
 
     fn model_number(&mut self, id: u8) -> Result<u16, LinkError> {
@@ -225,14 +311,16 @@ impl ServoLink for DxlLink {
     }
 
     fn open(&mut self) -> Result<(), LinkError> {
-        match &mut self.bus {
-            Some(bus) => bus.reopen().map_err(|e| link_error(&e)),
-            None => {
-                let bus = Bus::open_with(&self.path, self.baud, self.timing)
-                    .map_err(|e| link_error(&e))?;
+        self.asked = None;
+        match (&mut self.bus, &mut self.opener) {
+            (Some(bus), _) => bus.reopen().map_err(|e| link_error(&e)),
+            (None, Some(open)) => {
+                let (bus, latency_us) = open().map_err(|e| link_error(&e))?;
                 self.bus = Some(bus);
+                self.latency_us = latency_us;
                 Ok(())
             }
+            (None, None) => Err(LinkError::Disconnected),
         }
     }
 }

@@ -97,6 +97,28 @@ pub enum Fault {
         /// The farthest the stick got, mrad.
         reached_mrad: i32,
     },
+    /// The control loop did not run for `ms` ms, longer than `loop.max_gap_ms`: every joint was
+    /// held where it was and pending notes dropped, rather than resume shaped moves that are no
+    /// longer in step with the mount.
+    HostStalled {
+        /// How long the loop did not run, ms.
+        ms: u32,
+    },
+    /// The host woke the control loop a sample period or more late on `permille` / 1000 of its
+    /// ticks over the last `window_s` s. Said once a run: each late tick is caught up, so moves
+    /// keep their timing, but the goals reach the servos late and unevenly.
+    LateTicks {
+        /// Late ticks per thousand.
+        permille: u16,
+        /// The window measured, s.
+        window_s: u16,
+    },
+    /// The USB adapter holds every reply `ms` ms (an FTDI latency timer above 1 ms): the
+    /// readings reach the daemon that late. Control keeps its rate; notes are detected late.
+    SlowAdapter {
+        /// The adapter's latency, ms.
+        ms: u16,
+    },
     /// Connecting waits for this servo (or, without a joint, for the bus): it is tried again
     /// from the start. Said at once, then at most once a second
     /// ([`SAY_WAITING_MS`](super::supervisor::SAY_WAITING_MS)).
@@ -147,7 +169,13 @@ impl Fault {
     /// for a bus that is not there yet, which it retries by itself (said as a warning): a
     /// servo still being powered up is no error.
     pub fn is_error(self) -> bool {
-        !matches!(self, Fault::PortUnavailable | Fault::Waiting(_))
+        !matches!(
+            self,
+            Fault::PortUnavailable
+                | Fault::Waiting(_)
+                | Fault::LateTicks { .. }
+                | Fault::SlowAdapter { .. }
+        )
     }
 
     /// A sentence for the log and the music software.
@@ -194,6 +222,24 @@ impl Fault {
                     .into()
             }
             Fault::TimetagQueueFull => "timetagged command dropped: too many waiting".into(),
+            Fault::HostStalled { ms } => format!(
+                "the control loop did not run for {ms} ms (the host stalled), longer than \
+                 loop.max_gap_ms: every joint is held where it was and pending notes are dropped"
+            ),
+            Fault::LateTicks { permille, window_s } => format!(
+                "the host woke the control loop late on {:.1} % of its ticks over {window_s} s: \
+                 moves keep their timing (late ticks are caught up) but goals reach the servos \
+                 late; give the daemon a core of its own (CPUAffinity= in the systemd unit, \
+                 isolcpus= on the kernel command line), real-time rights (the unit's \
+                 LimitRTPRIO= and LimitMEMLOCK=, or rtprio in limits.conf) and a low-latency or \
+                 PREEMPT_RT kernel, and keep other heavy work off this machine",
+                f64::from(permille) / 10.0
+            ),
+            Fault::SlowAdapter { ms } => format!(
+                "the USB adapter holds every reply {ms} ms (its FTDI latency timer): readings and \
+                 notes are seen that late; set it to 1 ms (deploy/99-thirdarm-ftdi.rules, or \
+                 `thirdarm dxl latency --set 1`)"
+            ),
             Fault::NoContact {
                 note,
                 contact_mrad,

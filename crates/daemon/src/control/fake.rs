@@ -3,8 +3,11 @@
 //! control layer, so that every fault reaction is tested in microseconds and deterministically,
 //! without a port, a thread or a sleep.
 //!
-//! The servos are ideal: with torque on, a goal write puts the servo at its goal at once. What
-//! they model is what the supervisor reacts to: a port that is absent for some attempts or pulled
+//! The servos are ideal: with torque on, a goal write puts the servo at its goal at once. The
+//! link has a reply latency (a USB adapter's: 1 ms for a U2D2 at latency timer 1, 16 ms at its
+//! default), which its blocking calls count as time they held the caller and its split-phase
+//! state read makes the readings wait for; the [`Rig`] counts a tick whose calls held it past the
+//! next tick as an overrun. What the servos model is what the supervisor reacts to: a port that is absent for some attempts or pulled
 //! out, a silent servo, the alert bit with Hardware Error Status bits, corrupt replies, replies
 //! lost or corrupted at random (a seeded generator), the Bus Watchdog (a gap in the goal writes
 //! at least as long as it stops the servo, whose goal writes are then refused until the watchdog
@@ -68,11 +71,35 @@ impl FakeServo {
     }
 }
 
+/// A state read sent and not collected yet.
+#[derive(Debug, Clone, Copy)]
+struct Asked {
+    /// When it was sent, ns.
+    at: u64,
+    /// The outcomes, decided when the servos were asked.
+    results: [Result<ServoReading, LinkError>; MAX_JOINTS],
+    n: usize,
+}
+
+/// The time the replies of one state read occupy the wire after its request: 4 servos at
+/// 4 Mbaud (the built-in configuration's 565 us, rounded up).
+pub const READ_WIRE_NS: u64 = 600_000;
+/// How long after the adapter's latency a state read waits for a missing reply: the USB
+/// allowance of a U2D2 at latency timer 1 (2 ms) beyond it.
+pub const READ_ALLOWANCE_NS: u64 = 2_000_000;
+
 /// The fake bus; see the module documentation.
 #[derive(Debug, Clone)]
 pub struct FakeLink {
     servos: Vec<FakeServo>,
     now: u64,
+    /// The adapter's reply latency, ns.
+    latency_ns: u64,
+    asked: Option<Asked>,
+    /// Time the link's calls held their caller so far, ns.
+    pub held_ns: u64,
+    /// Goal writes that waited for a state read's replies to leave the wire.
+    pub wire_waits: u64,
     open: bool,
     plugged: bool,
     absent_for: u32,
@@ -110,6 +137,10 @@ impl FakeLink {
                 })
                 .collect(),
             now: 0,
+            latency_ns: 0,
+            asked: None,
+            held_ns: 0,
+            wire_waits: 0,
             open: false,
             plugged: true,
             absent_for: 0,
@@ -122,6 +153,17 @@ impl FakeLink {
     /// The virtual time now, ns (the watchdog measures gaps on it).
     pub fn set_time(&mut self, now_ns: u64) {
         self.now = now_ns;
+    }
+
+    /// Replies reach the host `ns` after they left the wire, as through a USB adapter whose
+    /// latency timer is that long.
+    pub fn set_latency(&mut self, ns: u64) {
+        self.latency_ns = ns;
+    }
+
+    /// A blocking transaction: its caller is held for the reply's latency and wire time.
+    fn hold(&mut self) {
+        self.held_ns += self.latency_ns + READ_WIRE_NS;
     }
 
     /// The next `attempts` attempts to open the port fail, as if it were not there yet.
@@ -220,9 +262,32 @@ impl FakeLink {
     }
 }
 
+impl FakeLink {
+    /// The state readings of `ids` now, one outcome per servo.
+    fn readings(&mut self, ids: &[u8], out: &mut [Result<ServoReading, LinkError>]) {
+        for (o, &id) in out.iter_mut().zip(ids) {
+            *o = self.reply(id).map(|i| {
+                let s = &self.servos[i];
+                ServoReading {
+                    position: s.position,
+                    voltage: 12.0,
+                    temperature: 30.0,
+                    alert: s.hardware_error != 0,
+                    ..ServoReading::default()
+                }
+            });
+        }
+    }
+}
+
 impl ServoLink for FakeLink {
     fn write_goals(&mut self, goals: &[(u8, i32)]) -> Result<(), LinkError> {
         self.port()?;
+        // Half duplex: the goals wait until the replies of a read still out have left the wire.
+        if let Some(a) = self.asked.filter(|a| self.now < a.at + READ_WIRE_NS) {
+            self.held_ns += a.at + READ_WIRE_NS - self.now;
+            self.wire_waits += 1;
+        }
         let now = self.now;
         for &(id, goal) in goals {
             let Some(s) = self.servos.iter_mut().find(|s| s.id == id && !s.silent) else {
@@ -243,32 +308,64 @@ impl ServoLink for FakeLink {
         out: &mut [Result<ServoReading, LinkError>],
     ) -> Result<(), LinkError> {
         self.port()?;
-        for (o, &id) in out.iter_mut().zip(ids) {
-            *o = self.reply(id).map(|i| {
-                let s = &self.servos[i];
-                ServoReading {
-                    position: s.position,
-                    voltage: 12.0,
-                    temperature: 30.0,
-                    alert: s.hardware_error != 0,
-                    ..ServoReading::default()
-                }
-            });
-        }
+        self.asked = None;
+        self.hold();
+        self.readings(ids, out);
         Ok(())
     }
 
+    fn request_states(&mut self, ids: &[u8]) -> Result<(), LinkError> {
+        self.port()?;
+        let mut results = [Err(LinkError::Timeout); MAX_JOINTS];
+        let n = ids.len().min(MAX_JOINTS);
+        self.readings(&ids[..n], &mut results);
+        self.asked = Some(Asked {
+            at: self.now,
+            results,
+            n,
+        });
+        Ok(())
+    }
+
+    fn collect_states(
+        &mut self,
+        out: &mut [Result<ServoReading, LinkError>],
+    ) -> Result<bool, LinkError> {
+        self.port()?;
+        let Some(a) = self.asked else {
+            return Ok(true);
+        };
+        let arrived = self.now >= a.at + self.latency_ns;
+        let over = self.now >= a.at + self.latency_ns + READ_ALLOWANCE_NS;
+        let missing = a.results[..a.n].contains(&Err(LinkError::Timeout));
+        if !over && (!arrived || missing) {
+            return Ok(false);
+        }
+        for (o, r) in out.iter_mut().zip(&a.results[..a.n]) {
+            *o = if arrived { *r } else { Err(LinkError::Timeout) };
+        }
+        self.asked = None;
+        Ok(true)
+    }
+
+    fn adapter_latency_us(&self) -> Option<u32> {
+        Some((self.latency_ns / 1000) as u32)
+    }
+
     fn model_number(&mut self, id: u8) -> Result<u16, LinkError> {
+        self.hold();
         let i = self.reply(id)?;
         Ok(self.servos[i].model)
     }
 
     fn read_hardware_error(&mut self, id: u8) -> Result<u8, LinkError> {
+        self.hold();
         let i = self.reply(id)?;
         Ok(self.servos[i].hardware_error)
     }
 
     fn ensure_return_delay(&mut self, id: u8, us: u32) -> Result<bool, LinkError> {
+        self.hold();
         let i = self.reply(id)?;
         let s = &mut self.servos[i];
         if s.return_delay_us != us && !s.torque {
@@ -291,12 +388,14 @@ impl ServoLink for FakeLink {
     }
 
     fn position_limits(&mut self, id: u8) -> Result<(f64, f64), LinkError> {
+        self.hold();
         let i = self.reply(id)?;
         Ok(self.servos[i].limits)
     }
 
     fn open(&mut self) -> Result<(), LinkError> {
         self.open_attempts += 1;
+        self.asked = None;
         if self.absent_for > 0 || !self.plugged {
             self.absent_for = self.absent_for.saturating_sub(1);
             return Err(LinkError::Disconnected);
@@ -320,6 +419,8 @@ pub struct Rig {
     pub period: u64,
     /// Everything reported so far, with its time.
     pub reports: Vec<(u64, Report)>,
+    /// Ticks whose bus calls held them past the next tick.
+    pub overruns: u64,
     held: VecDeque<Command>,
     readings: [Result<ServoReading, LinkError>; MAX_JOINTS],
 }
@@ -336,6 +437,7 @@ impl Rig {
             now: 1_000_000,
             period: 1_000_000_000 / u64::from(cfg.control_loop.rate_hz),
             reports: Vec::new(),
+            overruns: 0,
             held: VecDeque::new(),
             readings: [Ok(ServoReading::default()); MAX_JOINTS],
         }
@@ -355,6 +457,7 @@ impl Rig {
     pub fn tick(&mut self) {
         let now = self.now;
         self.link.set_time(now);
+        let held = self.link.held_ns;
         while let Some(&c) = self.held.front() {
             if self.sup.handle_command(now, c, None).is_err() {
                 break;
@@ -371,6 +474,9 @@ impl Rig {
         );
         while let Some(r) = self.sup.poll_event() {
             self.reports.push(r);
+        }
+        if self.link.held_ns - held >= self.period {
+            self.overruns += 1;
         }
         self.now += self.period;
     }

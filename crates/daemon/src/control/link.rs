@@ -1,6 +1,8 @@
 //! What the control thread needs from the servo bus, as a trait: the Dynamixel transport
-//! implements it for hardware and the simulator's pty alike, and [`FakeLink`] stands in for both
-//! in tests. Methods called every tick must not allocate.
+//! implements it for hardware, the simulator's pty and the simulated bus on a virtual clock
+//! alike, and [`FakeLink`] stands in for all of them in tests. Methods called every tick must
+//! not allocate, and must not wait for a reply: the state read is split into a request and
+//! non-blocking collections.
 //!
 //! [`run_tick`] runs the [`Supervisor`]'s operations of one tick on a link: the one place where
 //! the policy meets the I/O, shared by the control thread and the tests.
@@ -42,16 +44,37 @@ pub enum LinkError {
 
 /// The servo bus as the control thread drives it.
 pub trait ServoLink {
-    /// Sync write goal positions (ticks) to `(id, goal)` pairs; no reply.
+    /// Sync write goal positions (ticks) to `(id, goal)` pairs; no reply. Held only until the
+    /// replies of a state read still out have left the wire (their computed bus time), never
+    /// until the host has received them.
     fn write_goals(&mut self, goals: &[(u8, i32)]) -> Result<(), LinkError>;
 
     /// Sync read the state block of `ids` into `out` (same order), one result per servo, so that
-    /// one silent servo does not lose the others. `Err` only when the port itself failed.
+    /// one silent servo does not lose the others, waiting for the replies (connecting, when
+    /// nothing is driven). `Err` only when the port itself failed.
     fn read_states(
         &mut self,
         ids: &[u8],
         out: &mut [Result<ServoReading, LinkError>],
     ) -> Result<(), LinkError>;
+
+    /// Send the sync read of the state block of `ids` and return at once; its replies are
+    /// taken by [`Self::collect_states`]. A read still out is abandoned.
+    fn request_states(&mut self, ids: &[u8]) -> Result<(), LinkError>;
+
+    /// Take what has arrived of the read [`Self::request_states`] sent, without waiting, into
+    /// `out` (one slot per servo asked, in its order; pass the same slots at every call for one
+    /// read). `Ok(true)` once every servo's outcome is there: its reading, or a timeout once the
+    /// read's deadline has passed without it; `Ok(false)` while replies may still come. `Err`
+    /// only when the port itself failed.
+    fn collect_states(
+        &mut self,
+        out: &mut [Result<ServoReading, LinkError>],
+    ) -> Result<bool, LinkError>;
+
+    /// How long the port's adapter holds each reply before the host sees it, us, when it says
+    /// (an FTDI latency timer); asked once the port is open.
+    fn adapter_latency_us(&self) -> Option<u32>;
 
     /// Read one servo's Model Number (address 0), to tell a servo of another model.
     fn model_number(&mut self, id: u8) -> Result<u16, LinkError>;
@@ -80,9 +103,9 @@ pub trait ServoLink {
 }
 
 /// Run the supervisor's operations of the tick at `now` on `link`, handing each outcome back,
-/// with `readings` as room for the state reads (one slot per servo). `written` is called the
-/// moment a goal write has gone out, before the tick's state read: the loop measures command
-/// latency up to there.
+/// with `readings` as room for the state reads (one slot per servo, kept between the ticks
+/// that collect one read). `written` is called the moment a goal write has gone out: the loop
+/// measures command latency up to there.
 pub fn run_tick<L: ServoLink + ?Sized>(
     sup: &mut Supervisor,
     link: &mut L,
@@ -92,7 +115,9 @@ pub fn run_tick<L: ServoLink + ?Sized>(
 ) {
     while let Some(op) = sup.poll_tick() {
         let outcome = match op {
-            Op::Open => link.open().map(|()| Reply::Done),
+            Op::Open => link
+                .open()
+                .map(|()| Reply::Opened(link.adapter_latency_us())),
             Op::ReadStates(ids) => {
                 let out = &mut readings[..ids.len()];
                 match link.read_states(ids, out) {
@@ -100,6 +125,18 @@ pub fn run_tick<L: ServoLink + ?Sized>(
                         sup.handle_readings(now, out);
                         continue;
                     }
+                    Err(e) => Err(e),
+                }
+            }
+            Op::RequestStates(ids) => link.request_states(ids).map(|()| Reply::Done),
+            Op::CollectStates(n) => {
+                let out = &mut readings[..n];
+                match link.collect_states(out) {
+                    Ok(true) => {
+                        sup.handle_readings(now, out);
+                        continue;
+                    }
+                    Ok(false) => Ok(Reply::Pending),
                     Err(e) => Err(e),
                 }
             }

@@ -9,6 +9,7 @@ pub mod event;
 pub mod fake;
 pub mod link;
 pub mod ramp;
+pub mod samples;
 pub mod records;
 pub mod schedule;
 pub mod supervisor;

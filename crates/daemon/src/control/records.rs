@@ -5,7 +5,7 @@ use thirdarm_log::{CommandMsg, StateMsg};
 
 use super::supervisor::Report;
 use crate::logger::record::{LoopStats, RtRecord};
-use crate::loopstats::JitterSummary;
+use crate::loopstats::{JitterSummary, RunReport};
 
 /// The record of a report made at Unix time `t_ns`.
 pub fn record(t_ns: u64, report: Report) -> RtRecord {
@@ -43,17 +43,19 @@ pub fn record(t_ns: u64, report: Report) -> RtRecord {
     }
 }
 
-/// The loop's counters (bus errors, timeouts, simulator stalls) and the last second's jitter, as
-/// the `/stats` record at `t_ns`.
+/// The loop's counters so far (ticks, late ticks, overruns, the longest catch-up; bus errors,
+/// timeouts, simulator stalls) and the last second's jitter, as the `/stats` record at `t_ns`.
 pub fn stats(
     t_ns: u64,
-    (ticks, overruns): (u64, u64),
+    run: &RunReport,
     jitter: &JitterSummary,
     (bus_errors, timeouts, sim_stalls): (u64, u64, u64),
 ) -> RtRecord {
     let stats = LoopStats {
-        ticks,
-        overruns,
+        ticks: run.ticks,
+        late_ticks: run.late_ticks,
+        catch_up_max_ms: run.catch_up_max_ns as f64 * 1e-6,
+        overruns: run.overruns,
         jitter_p50_us: jitter.p50_us,
         jitter_p99_us: jitter.p99_us,
         jitter_max_us: jitter.max_us,

@@ -6,12 +6,20 @@
 //!
 //! - [`Supervisor::handle_command`] for each command received, [`Supervisor::handle_shutdown`] when
 //!   the run should end (a signal, a duration that ran out: one path for both);
-//! - [`Supervisor::handle_tick`] at each tick deadline, with the deadline as `now`;
+//! - [`Supervisor::handle_tick`] at each tick, with the time the tick actually woke as `now` (the
+//!   core steps every sample up to it: a tick the host woke late loses no motion);
 //! - then [`Supervisor::poll_tick`] for the bus operations of that tick, one at a time, each run on
 //!   the link and its outcome handed back with [`Supervisor::handle_readings`],
 //!   [`Supervisor::handle_reply`] or [`Supervisor::handle_link_error`], until it returns `None`;
 //! - [`Supervisor::poll_event`] for what to log and report (events, state, commands);
 //! - [`Supervisor::poll_timeout`] for when the current phase next changes by itself.
+//!
+//! No tick waits on the bus while the servos are driven: the state read is split-phase. Its
+//! request goes out after the tick's goal write ([`Op::RequestStates`]), and its replies are
+//! taken at the following ticks, without blocking, as they arrive ([`Op::CollectStates`]) until
+//! all are in or the read's deadline has passed; readings are dated when they were asked for.
+//! Only connecting (when nothing is driven) and a Hardware Error Status read after an alert wait
+//! for their reply.
 //!
 //! Phases: [`Phase::Opening`] (the port is not open or was lost: try every [`RETRY_MS`] ms),
 //! [`Phase::Connecting`] (read every servo's state, model, position limits and return delay,
@@ -47,10 +55,11 @@ pub const SAY_WAITING_MS: u64 = 1000;
 /// The fixed parameters of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SupervisorParams {
-    /// Ticks between the starts of two state-read cycles.
-    pub ticks_per_state: u32,
-    /// Groups the servos' state read is split into, one group per tick, so that each sync read
-    /// fits a tick beside the goal write (computed from the bus budget by the caller).
+    /// Time between the starts of two state-read cycles, ns (`1 / loop.state_hz`).
+    pub state_period_ns: u64,
+    /// Groups the servos' state read is split into, read one after the other, evenly over the
+    /// cycle, so that each sync read fits a tick beside the goal write (computed from the bus
+    /// budget by the caller).
     pub read_groups: usize,
     /// Bus Watchdog, ms (0 = not armed).
     pub watchdog_ms: u32,
@@ -64,7 +73,7 @@ impl SupervisorParams {
     /// The parameters `cfg` asks for, the state read split as the bus budget allows.
     pub fn from_config(cfg: &Config) -> Self {
         SupervisorParams {
-            ticks_per_state: cfg.control_loop.ticks_per_state(),
+            state_period_ns: 1_000_000_000 / u64::from(cfg.control_loop.state_hz),
             read_groups: cfg.bus_load().read_groups(),
             watchdog_ms: cfg.safety.bus_watchdog_ms,
             torque_off_on_exit: cfg.safety.torque_off_on_exit,
@@ -91,10 +100,17 @@ pub enum Phase {
 /// One bus operation for the caller to run on its link.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Op<'a> {
-    /// Open the port (again, after it was lost). Answer: [`Reply::Done`].
+    /// Open the port (again, after it was lost). Answer: [`Reply::Opened`].
     Open,
-    /// Sync read the state of these servos. Answer: [`Supervisor::handle_readings`].
+    /// Sync read the state of these servos, waiting for the replies (connecting). Answer:
+    /// [`Supervisor::handle_readings`].
     ReadStates(&'a [u8]),
+    /// Send the sync read of these servos' state and return at once. Answer: [`Reply::Done`].
+    RequestStates(&'a [u8]),
+    /// Take what has arrived of the requested state read, without waiting, into this many
+    /// slots. Answer: [`Supervisor::handle_readings`] once all are in or given up,
+    /// [`Reply::Pending`] before.
+    CollectStates(usize),
     /// Read one servo's Model Number. Answer: [`Reply::Model`].
     ReadModel(u8),
     /// Read one servo's position limits. Answer: [`Reply::Limits`].
@@ -129,8 +145,13 @@ pub enum Op<'a> {
 /// A successful outcome of an [`Op`] other than [`Op::ReadStates`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Reply {
-    /// Done (open, torque, watchdog, goal write).
+    /// Done (torque, watchdog, goal write, state request).
     Done,
+    /// The port is open; its adapter holds replies this long, when it says (an FTDI latency
+    /// timer), us.
+    Opened(Option<u32>),
+    /// Some replies of the requested state read are still to come.
+    Pending,
     /// The servo's Model Number.
     Model(u16),
     /// The servo's own position limits, rad.
@@ -187,7 +208,8 @@ enum Step {
     WriteGoals,
     Disarm,
     Rearm,
-    ReadGroup,
+    Request,
+    Collect,
     HardwareError(usize),
     FinalTorqueOff,
     FinalDisarm,
@@ -211,9 +233,9 @@ impl Outbox {
         self.len += 1;
     }
 
-    /// The core's event sink for events at `t_ns`.
-    fn events_at(&mut self, t_ns: u64) -> impl FnMut(RtEvent) + '_ {
-        move |e| self.push(t_ns, Report::Event(e))
+    /// The core's event sink: each event at its core time, reported at its Unix time.
+    fn events(&mut self, clock: ClockOffset) -> impl FnMut(u64, RtEvent) + '_ {
+        move |t, e| self.push(clock.to_unix(t), Report::Event(e))
     }
 
     fn pop(&mut self) -> Option<(u64, Report)> {
@@ -234,8 +256,9 @@ pub struct Supervisor {
     ids: Box<[u8]>,
     goals: Box<[(u8, i32)]>,
     positions: Box<[f64]>,
-    /// Readings of the current group whose alert bit asks for a Hardware Error Status read.
-    alerting: Box<[Option<ServoReading>]>,
+    /// Readings whose alert bit asks for a Hardware Error Status read, with when they were
+    /// asked for.
+    alerting: Box<[Option<(ServoReading, u64)>]>,
     /// Joints held for a hardware error since the last connection (reported once each).
     faulted: Box<[bool]>,
     phase: Phase,
@@ -251,12 +274,18 @@ pub struct Supervisor {
     now: u64,
     retry_at: u64,
     exit_deadline: u64,
-    tick_no: u64,
     torque: bool,
     torque_request: Option<bool>,
     /// Tick time of the last goal write that went out (0: none since connecting).
     last_write: u64,
-    group: (usize, usize),
+    /// The group whose state read is out, and when it was asked for (what its readings are
+    /// dated); `None` when no read is out.
+    reading: Option<((usize, usize), u64)>,
+    /// The next group to read, and when its read is due.
+    next_group: usize,
+    next_read_at: u64,
+    /// The adapter's latency was said (once a run).
+    said_latency: bool,
     out: Outbox,
     bus_errors: u64,
     timeouts: u64,
@@ -271,7 +300,7 @@ impl Supervisor {
             core,
             p: SupervisorParams {
                 read_groups: params.read_groups.clamp(1, n.max(1)),
-                ticks_per_state: params.ticks_per_state.max(1),
+                state_period_ns: params.state_period_ns.max(1),
                 ..params
             },
             ids: ids.into(),
@@ -288,11 +317,13 @@ impl Supervisor {
             now: 0,
             retry_at: 0,
             exit_deadline: 0,
-            tick_no: 0,
             torque: false,
             torque_request: None,
             last_write: 0,
-            group: (0, 0),
+            reading: None,
+            next_group: 0,
+            next_read_at: 0,
+            said_latency: false,
             out: Outbox {
                 items: [(0, Report::Event(RtEvent::Bus(BusState::Connected))); REPORT_CAPACITY],
                 head: 0,
@@ -400,7 +431,7 @@ impl Supervisor {
             Phase::Opening | Phase::Connecting => Err(NotYet),
             Phase::Running => {
                 self.now = now;
-                let mut emit = self.out.events_at(self.core.clock().to_unix(now));
+                let mut emit = self.out.events(self.core.clock());
                 if let Some(on) = self.core.apply(command, at_unix_ns, now, &mut emit) {
                     self.torque_request = Some(on);
                 }
@@ -420,8 +451,9 @@ impl Supervisor {
                 self.event(RtEvent::Bus(BusState::StoppedWithoutBus));
             }
             Phase::Running => {
-                let mut emit = self.out.events_at(self.core.clock().to_unix(now));
-                self.core.home(&mut emit);
+                let mut emit = self.out.events(self.core.clock());
+                // Held commands do not run while exiting: a torque switch among them is moot.
+                self.core.apply(Command::Home, None, now, &mut emit);
                 self.phase = Phase::Exiting;
                 self.step = Step::Idle;
                 self.exit_deadline = now + EXIT_TIMEOUT_NS;
@@ -430,11 +462,11 @@ impl Supervisor {
         }
     }
 
-    /// The tick at `now` (its deadline, tick time) begins: step the core and plan the tick's
-    /// operations, to be taken with [`Self::poll_tick`].
+    /// The tick at `now` (when it woke, on the core's clock) begins: step the core through
+    /// every sample up to `now` and plan the tick's operations, to be taken with
+    /// [`Self::poll_tick`].
     pub fn handle_tick(&mut self, now: u64) {
         self.now = now;
-        self.tick_no += 1;
         self.step = match self.phase {
             Phase::Opening if now >= self.retry_at => Step::Open,
             Phase::Opening | Phase::Done => Step::Idle,
@@ -452,14 +484,16 @@ impl Supervisor {
 
     /// Step the core, report its commands, and choose the first operation of the tick.
     fn drive(&mut self, now: u64) -> Step {
-        let t = self.core.clock().to_unix(now);
+        let clock = self.core.clock();
+        let advanced = self.core.advance(now, &mut self.out.events(clock));
+        // Timetagged commands do not run while exiting.
         if self.phase == Phase::Running {
-            // Timetagged commands the core held until now.
-            if let Some(on) = self.core.apply_due(now, &mut self.out.events_at(t)) {
+            if let Some(on) = advanced.torque {
                 self.torque_request = Some(on);
             }
         }
-        self.core.tick(now, &mut self.out.events_at(t));
+        // The goals are the shaped trajectory at the present sample.
+        let t = clock.to_unix(self.core.samples().at_or_before(now));
         for i in 0..self.goals.len() {
             let output = self.core.output(i);
             // The core clamps goals inside the joint's limits, so this conversion cannot fail;
@@ -477,6 +511,15 @@ impl Supervisor {
                 },
             );
         }
+        if self.reading.is_some() {
+            Step::Collect
+        } else {
+            self.torque_step()
+        }
+    }
+
+    /// After the readings that arrived: a torque switch asked for, else the goal write.
+    fn torque_step(&mut self) -> Step {
         let request = if self.phase == Phase::Running {
             self.torque_request.take()
         } else {
@@ -498,25 +541,49 @@ impl Supervisor {
         if self.torque {
             Step::WriteGoals
         } else {
-            self.read_or_idle()
+            self.after_write()
         }
     }
 
-    /// The state read of this tick, if it is one that reads a group.
-    fn read_or_idle(&self) -> Step {
-        let cycle = self.tick_no % u64::from(self.p.ticks_per_state);
-        if (cycle as usize) < self.p.read_groups {
-            Step::ReadGroup
+    /// After the goal write: the Hardware Error Status of servos that raised their alert, then
+    /// the next state read when one is due.
+    fn after_write(&self) -> Step {
+        match self.next_alerting(0) {
+            Step::Idle => self.request_or_idle(),
+            read => read,
+        }
+    }
+
+    /// The next group's state read, when it is due and none is out.
+    fn request_or_idle(&self) -> Step {
+        if self.reading.is_none() && self.now >= self.next_read_at {
+            Step::Request
         } else {
             Step::Idle
         }
     }
 
-    fn group_range(&self) -> (usize, usize) {
+    /// The servos of group `g`.
+    fn group_range(&self, g: usize) -> (usize, usize) {
         let n = self.ids.len();
-        let g = (self.tick_no % u64::from(self.p.ticks_per_state)) as usize;
         let per = n.div_ceil(self.p.read_groups);
         ((g * per).min(n), ((g + 1) * per).min(n))
+    }
+
+    /// The state read of the next group went out at `now`: collect it from the next tick on,
+    /// and read the group after it a share of the state period later (no burst when late).
+    fn requested(&mut self, now: u64) {
+        let g = self.next_group;
+        self.reading = Some((self.group_range(g), now));
+        self.next_group = (g + 1) % self.p.read_groups;
+        let interval = self.p.state_period_ns / self.p.read_groups as u64;
+        self.next_read_at += interval;
+        if self.next_read_at <= now {
+            // Behind by a whole interval (the first read, or replies slower than the cycle):
+            // the cycle starts again from this read.
+            self.next_read_at = now + interval;
+        }
+        self.step = Step::Idle;
     }
 
     /// The next operation of this tick, `None` when the tick's work is done. Hand its outcome
@@ -549,16 +616,21 @@ impl Supervisor {
                 ms: 0,
             },
             Step::WriteGoals => Op::WriteGoals(&self.goals),
-            Step::ReadGroup => {
-                self.group = self.group_range();
-                Op::ReadStates(&self.ids[self.group.0..self.group.1])
+            Step::Request => {
+                let (a, b) = self.group_range(self.next_group);
+                Op::RequestStates(&self.ids[a..b])
+            }
+            Step::Collect => {
+                let ((a, b), _) = self.reading?;
+                Op::CollectStates(b - a)
             }
             Step::HardwareError(i) => Op::ReadHardwareError(self.ids[i]),
         };
         Some(op)
     }
 
-    /// The readings of the last [`Op::ReadStates`], one per servo asked, in its order.
+    /// The readings of the last [`Op::ReadStates`] or [`Op::CollectStates`], one per servo
+    /// asked, in its order.
     pub fn handle_readings(&mut self, now: u64, readings: &[Result<ServoReading, LinkError>]) {
         self.now = now;
         match self.step {
@@ -571,27 +643,33 @@ impl Supervisor {
                 }
                 self.advance_connect(Step::Model(0));
             }
-            Step::ReadGroup => {
-                let (a, _) = self.group;
-                let t = self.core.clock().to_unix(now);
+            Step::Collect => {
+                let Some(((a, _), asked)) = self.reading.take() else {
+                    return;
+                };
+                // Dated when the servos were asked, which is when they measured.
+                let t = self.core.clock().to_unix(asked);
                 for (k, r) in readings.iter().enumerate() {
                     let i = a + k;
                     if let Ok(r) = r {
-                        let mut emit = self.out.events_at(t);
-                        self.core.observe(i, now, r.position, r.velocity, &mut emit);
+                        let mut emit = self.out.events(self.core.clock());
+                        self.core.observe(i, asked, r.position, r.velocity, &mut emit);
                     }
                     match *r {
                         Ok(r) if r.alert => {
                             self.positions[i] = r.position;
-                            self.alerting[i] = Some(r);
+                            self.alerting[i] = Some((r, asked));
                         }
                         Ok(r) => {
                             self.positions[i] = r.position;
-                            self.report(Report::State {
-                                joint: i as JointIx,
-                                reading: r,
-                                hardware_error: 0,
-                            });
+                            self.out.push(
+                                t,
+                                Report::State {
+                                    joint: i as JointIx,
+                                    reading: r,
+                                    hardware_error: 0,
+                                },
+                            );
                         }
                         Err(LinkError::SimulatorStall) => self.sim_stalls += 1,
                         Err(LinkError::Timeout) => {
@@ -604,7 +682,7 @@ impl Supervisor {
                         }
                     }
                 }
-                self.step = self.next_alerting(a);
+                self.step = self.torque_step();
             }
             _ => {}
         }
@@ -621,8 +699,15 @@ impl Supervisor {
     pub fn handle_reply(&mut self, now: u64, reply: Reply) {
         self.now = now;
         match (self.step, reply) {
-            (Step::Open, _) => {
+            (Step::Open, reply) => {
                 self.announce_unopened = false;
+                if let Reply::Opened(Some(us)) = reply {
+                    // Above the 1 ms a latency timer can be set to, the readings come late.
+                    if us > 1000 && !std::mem::replace(&mut self.said_latency, true) {
+                        let ms = us.div_ceil(1000).min(u32::from(u16::MAX)) as u16;
+                        self.fault(None, Fault::SlowAdapter { ms });
+                    }
+                }
                 self.begin_connecting(false);
             }
             (Step::Model(i), Reply::Model(model)) if model != table::MX64_MODEL => {
@@ -665,8 +750,10 @@ impl Supervisor {
             (Step::Disarm, _) => self.step = Step::Rearm,
             (Step::Rearm, _) => {
                 self.fault(None, Fault::WatchdogRearmed);
-                self.step = self.read_or_idle();
+                self.step = self.after_write();
             }
+            (Step::Request, _) => self.requested(now),
+            (Step::Collect, _) => self.step = self.torque_step(),
             (Step::HardwareError(i), Reply::HardwareError(bits)) => self.hardware_error(i, bits),
             (Step::FinalTorqueOff, _) => {
                 self.torque = false;
@@ -703,15 +790,26 @@ impl Supervisor {
                 self.bus_errors += 1;
                 self.step = self.after_torque();
             }
-            Step::WriteGoals | Step::ReadGroup => {
+            Step::WriteGoals => {
+                self.bus_errors += 1;
+                self.step = self.after_write();
+            }
+            Step::Request => {
                 self.bus_errors += 1;
                 self.step = Step::Idle;
             }
-            Step::Disarm | Step::Rearm => self.step = self.read_or_idle(),
+            Step::Collect => {
+                self.bus_errors += 1;
+                self.reading = None;
+                self.step = self.torque_step();
+            }
+            Step::Disarm | Step::Rearm => self.step = self.after_write(),
         }
     }
 
     fn begin_connecting(&mut self, torque_only: bool) {
+        // Connecting reads on its own; a read still out is abandoned.
+        self.reading = None;
         self.phase = Phase::Connecting;
         self.torque_only = torque_only;
         self.connect = Step::ReadAll;
@@ -775,12 +873,12 @@ impl Supervisor {
         self.step = if stalled {
             Step::Disarm
         } else {
-            self.read_or_idle()
+            self.after_write()
         };
     }
 
     fn hardware_error(&mut self, i: usize, bits: u8) {
-        let Some(reading) = self.alerting[i].take() else {
+        let Some((reading, asked)) = self.alerting[i].take() else {
             self.step = Step::Idle;
             return;
         };
@@ -789,12 +887,18 @@ impl Supervisor {
             self.core.stop();
             self.fault(Some(i), Fault::HardwareError(bits));
         }
-        self.report(Report::State {
-            joint: i as JointIx,
-            reading,
-            hardware_error: bits,
-        });
-        self.step = self.next_alerting(i + 1);
+        self.out.push(
+            self.core.clock().to_unix(asked),
+            Report::State {
+                joint: i as JointIx,
+                reading,
+                hardware_error: bits,
+            },
+        );
+        self.step = match self.next_alerting(i + 1) {
+            Step::Idle => self.request_or_idle(),
+            read => read,
+        };
     }
 
     /// The port is gone: report it and open it again in [`RETRY_MS`] ms; there is nothing to
@@ -803,6 +907,7 @@ impl Supervisor {
         self.bus_errors += 1;
         self.torque = false;
         self.alerting.fill(None);
+        self.reading = None;
         self.event(RtEvent::Bus(BusState::Disconnected));
         self.step = Step::Idle;
         if self.phase == Phase::Exiting {

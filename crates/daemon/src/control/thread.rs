@@ -1,10 +1,15 @@
 //! The real-time control thread: a thin shell around the [`Supervisor`], which holds all the
-//! policy. Each tick it sleeps to an absolute deadline, measures how late it woke, hands the
-//! supervisor the commands received and the tick, runs the tick's bus operations on the link,
-//! and passes what the supervisor reports on: records to the logger through a wait-free queue
-//! (dropped and counted when full), positions to the telemetry. It never allocates, locks or
-//! logs after start. An overrun is counted and the schedule re-anchored, never caught up in a
-//! burst.
+//! policy. Each tick it sleeps to the next instant of the core's sample grid, measures how late
+//! it woke, hands the supervisor the commands received and the tick at the time it actually
+//! woke, runs the tick's bus operations on the link, and passes what the supervisor reports on:
+//! records to the logger through a wait-free queue (dropped and counted when full), positions
+//! to the telemetry. It never allocates, locks or logs after start.
+//!
+//! A tick the host wakes a period or more late is *late*: the core steps the samples it missed
+//! before it writes the present goal, so the motion keeps its timing, and the tick after it
+//! sleeps to the next grid instant (no burst of ticks). A tick whose own work runs past the next
+//! instant is an *overrun*. Both are counted in `/stats`; a late share above
+//! [`LATE_WARN_PERMILLE`] over a [`LATE_WINDOW_S`] window is said once (the host is too busy).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -14,10 +19,16 @@ use super::records;
 use super::supervisor::{Report, Supervisor};
 use crate::command::{Command, Timed};
 use crate::config::MAX_JOINTS;
+use super::event::{Fault, RtEvent};
 use crate::logger::record::RtRecord;
-use crate::loopstats::{JitterHistogram, RunReport};
+use crate::loopstats::{JitterHistogram, LateWatch, RunReport};
 use crate::rt;
 use crate::telemetry::Telemetry;
+
+/// The late share above which the host is said to be too busy, per thousand ticks.
+pub const LATE_WARN_PERMILLE: u64 = 10;
+/// The window the late share is measured over, s.
+pub const LATE_WINDOW_S: u64 = 10;
 
 /// State shared with the other threads, all atomics.
 #[derive(Debug, Default)]
@@ -40,8 +51,6 @@ pub type TelemetryFn<'a> = dyn FnMut(usize, f64, Option<f64>) + Send + 'a;
 
 /// The control thread's I/O around a supervisor.
 pub struct ControlLoop<'a, L: ServoLink> {
-    /// Control rate, Hz.
-    pub rate_hz: u32,
     /// SCHED_FIFO priority to ask for (0 = do not ask).
     pub rt_priority: i32,
     /// The policy.
@@ -68,20 +77,28 @@ impl<L: ServoLink> ControlLoop<'_, L> {
             // Said once, before the loop starts (logging is not allowed inside it).
             rt::request_realtime(self.rt_priority).log();
         }
-        let period = 1_000_000_000 / u64::from(self.rate_hz);
+        let grid = self.sup.core().samples();
         let mut window = JitterHistogram::new();
         let mut total = JitterHistogram::new();
         let mut latency = JitterHistogram::new();
         let mut readings = [Ok(ServoReading::default()); MAX_JOINTS];
         let mut r = RunReport::default();
-        let mut next = rt::monotonic_ns() + period;
+        let mut late_watch = LateWatch::new(LATE_WINDOW_S * 1_000_000_000, LATE_WARN_PERMILLE);
+        let mut next = grid.next_after(rt::monotonic_ns());
         let mut next_stats = next + 1_000_000_000;
         while !self.sup.is_done() {
             rt::sleep_until_ns(next);
-            let late = rt::monotonic_ns().saturating_sub(next);
-            window.record(late);
-            total.record(late);
-            let now = next;
+            let now = rt::monotonic_ns();
+            let late_ns = now.saturating_sub(next);
+            window.record(late_ns);
+            total.record(late_ns);
+            // Woken a period or more after its instant: the core catches the samples up.
+            let late = grid.index_at(now) > grid.index_at(next);
+            if late {
+                r.late_ticks += 1;
+                let missed = grid.time_of(grid.index_at(now)) - next;
+                r.catch_up_max_ns = r.catch_up_max_ns.max(missed);
+            }
             r.ticks += 1;
             self.shared.ticks.store(r.ticks, Ordering::Relaxed);
             let driving = self.sup.phase() == super::supervisor::Phase::Running;
@@ -113,23 +130,33 @@ impl<L: ServoLink> ControlLoop<'_, L> {
             });
             self.pass_reports();
             self.sup.core().publish(&self.published);
+            let t_ns = self.sup.clock().to_unix(now);
+            if let Some(permille) = late_watch.tick(now, late) {
+                let fault = Fault::LateTicks {
+                    permille: permille.min(1000) as u16,
+                    window_s: LATE_WINDOW_S as u16,
+                };
+                let event = RtEvent::Fault { joint: None, fault };
+                self.push(RtRecord::Event { t_ns, event });
+            }
             if now >= next_stats {
                 next_stats += 1_000_000_000;
-                let t_ns = self.sup.clock().to_unix(now);
                 let counts = (
                     self.sup.bus_errors(),
                     self.sup.timeouts(),
                     self.sup.sim_stalls(),
                 );
-                let stats = records::stats(t_ns, (r.ticks, r.overruns), &window.summary(), counts);
+                let stats = records::stats(t_ns, &r, &window.summary(), counts);
                 window.clear();
                 self.push(stats);
             }
-            next += period;
+            // The next instant of the grid after the work: a tick that overran it skips to the
+            // one after, and the core catches up what it skipped.
             let done = rt::monotonic_ns();
-            if done > next {
+            next = grid.next_after(now);
+            if done >= next {
                 r.overruns += 1;
-                next = done + period;
+                next = grid.next_after(done);
             }
         }
         self.shared.finished.store(true, Ordering::Release);

@@ -58,7 +58,11 @@ pub enum RtRecord {
 pub struct LoopStats {
     /// Control ticks run since start.
     pub ticks: u64,
-    /// Ticks that missed their deadline since start.
+    /// Ticks the host woke a sample period or more late, since start.
+    pub late_ticks: u64,
+    /// The longest time one tick caught up since start, ms.
+    pub catch_up_max_ms: f64,
+    /// Ticks whose work ran past the next tick's instant since start.
     pub overruns: u64,
     /// Tick wake-up lateness over the last second: median, 99th percentile, largest, us.
     pub jitter_p50_us: f64,
@@ -79,6 +83,8 @@ impl LoopStats {
     pub fn to_msg(self, osc_rejected: u64, osc_foreign: u64, log_dropped: u64) -> StatsMsg {
         StatsMsg {
             ticks: self.ticks,
+            late_ticks: self.late_ticks,
+            catch_up_max_ms: self.catch_up_max_ms,
             overruns: self.overruns,
             jitter_p50_us: self.jitter_p50_us,
             jitter_p99_us: self.jitter_p99_us,
