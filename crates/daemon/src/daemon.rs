@@ -15,6 +15,7 @@ use crate::command::{Command, Timed};
 use crate::config::{BusPort, Config, JointIndex};
 use crate::control::core::ControlCore;
 use crate::control::dxl_link::DxlLink;
+use crate::control::io_thread::IoLink;
 use crate::control::schedule::ClockOffset;
 use crate::control::supervisor::{Supervisor, SupervisorParams};
 use crate::control::thread::{ControlLoop, LoopShared};
@@ -151,6 +152,10 @@ impl Daemon {
         if let Some(arm) = &sim {
             link = link.with_simulator(arm.pty.stalls().clone());
         }
+        // The port's system calls are made on a thread of their own, one priority below the
+        // control thread's, so that the tty layer never holds a tick.
+        let bus_priority = if opts.no_realtime { 0 } else { RT_PRIORITY - 1 };
+        let link = IoLink::spawn(link, bus_priority).context("cannot start the bus thread")?;
 
         let telemetry = Arc::new(Telemetry::new(cfg.joints.len()));
         // The one Unix/monotonic offset: the core converts timetags with it, the supervisor

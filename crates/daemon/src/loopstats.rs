@@ -149,7 +149,7 @@ pub struct RunReport {
     pub late_ticks: u64,
     /// The longest time one tick caught up, ns.
     pub catch_up_max_ns: u64,
-    /// Ticks whose work ran past the next tick's instant.
+    /// Ticks whose own work took a sample period or more.
     pub overruns: u64,
     /// Wake-up lateness over the run.
     pub jitter: JitterSummary,

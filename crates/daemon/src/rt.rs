@@ -16,10 +16,11 @@ pub struct RtGrant {
 }
 
 impl RtGrant {
-    /// One line for the log: what was granted, and when something was refused, what that means
-    /// and the one fix for both requests (the systemd unit, or `limits.conf` for a user's
-    /// session), so that a refusal is explained once rather than discovered as late ticks.
-    pub fn describe(&self) -> String {
+    /// One line for the log: what `who` (a thread) was granted, and when something was
+    /// refused, what that means and the one fix for both requests (the systemd unit, or
+    /// `limits.conf` for a user's session), so that a refusal is explained once rather than
+    /// discovered as late ticks.
+    pub fn describe(&self, who: &str) -> String {
         let fifo = match &self.fifo {
             Ok(p) => format!("SCHED_FIFO priority {p}"),
             Err(e) => format!("no SCHED_FIFO ({e})"),
@@ -29,10 +30,13 @@ impl RtGrant {
             Err(e) => format!("memory not locked ({e})"),
         };
         if self.is_full() {
-            return format!("control thread: {fifo}; {mlock}");
+            return format!("{who}: {fifo}; {mlock}");
         }
         format!(
-            "control thread: {fifo}; {mlock}: the loop (and under --sim the simulated servos) may              run late while the machine is busy, counted in /stats as overruns (and sim_stalls);              to allow real time, run it from the systemd unit (LimitRTPRIO=90,              LimitMEMLOCK=infinity) or add \"USER - rtprio 90\" and \"USER - memlock unlimited\" \
+            "{who}: {fifo}; {mlock}: the loop (and under --sim the simulated servos) may run late \
+             while the machine is busy, counted in /stats as late ticks (and sim_stalls); to \
+             allow real time, run it from the systemd unit (LimitRTPRIO=90, \
+             LimitMEMLOCK=infinity) or add \"USER - rtprio 90\" and \"USER - memlock unlimited\" \
              to /etc/security/limits.conf and log in again"
         )
     }
@@ -42,12 +46,12 @@ impl RtGrant {
         self.fifo.is_ok() && self.mlock.is_ok()
     }
 
-    /// Say what was granted: INFO when everything was, WARN (with the fix) when not.
-    pub fn log(&self) {
+    /// Say what `who` was granted: INFO when everything was, WARN (with the fix) when not.
+    pub fn log(&self, who: &str) {
         if self.is_full() {
-            tracing::info!("{}", self.describe());
+            tracing::info!("{}", self.describe(who));
         } else {
-            tracing::warn!("{}", self.describe());
+            tracing::warn!("{}", self.describe(who));
         }
     }
 }
@@ -178,7 +182,7 @@ mod tests {
             fifo: Err(io::Error::from_raw_os_error(libc::EPERM)),
             mlock: Ok(()),
         };
-        let d = g.describe();
+        let d = g.describe("control thread");
         assert!(!g.is_full());
         // One line, with both fixes.
         assert!(!d.contains('\n'), "{d}");
@@ -192,7 +196,7 @@ mod tests {
             mlock: Ok(()),
         };
         assert_eq!(
-            full.describe(),
+            full.describe("control thread"),
             "control thread: SCHED_FIFO priority 80; memory locked"
         );
     }

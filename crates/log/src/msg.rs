@@ -117,7 +117,7 @@ pub struct StatsMsg {
     /// The longest time one tick caught up since start, ms.
     #[serde(default)]
     pub catch_up_max_ms: f64,
-    /// Ticks whose work ran past the next tick's instant since start.
+    /// Ticks whose own work took a sample period or more, since start.
     pub overruns: u64,
     /// Median tick wake-up jitter (microseconds).
     pub jitter_p50_us: f64,

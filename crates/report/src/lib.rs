@@ -65,7 +65,7 @@ pub struct LoopStats {
     pub late_ticks: u64,
     /// The longest time one tick caught up, ms.
     pub catch_up_max_ms: f64,
-    /// Ticks whose work ran past the next tick's instant.
+    /// Ticks whose own work took a sample period or more.
     pub overruns: u64,
     /// The largest one-second p99 of the wake-up lateness (us).
     pub jitter_p99_us_max: f64,

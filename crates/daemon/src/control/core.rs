@@ -257,6 +257,12 @@ impl ControlCore {
         self.samples
     }
 
+    /// The most samples one tick catches up (`loop.max_gap_ms`), so that a caller can make room
+    /// for their reports.
+    pub fn max_gap_samples(&self) -> u64 {
+        self.max_gap
+    }
+
     /// Number of joints.
     pub fn len(&self) -> usize {
         self.joints.len()
@@ -655,11 +661,11 @@ impl ControlCore {
     }
 
     /// Apply one command arriving at core time `now` (in the control thread: no allocation):
-    /// the samples before the present one are stepped first, so that it takes effect at the
-    /// present sample, as if no tick had been lost. `at_unix_ns` is its timetag: a note's is
-    /// when its strike lands; any other command with a future one is held until its sample.
-    /// Returns the last torque switch asked for meanwhile (a held one that came due, or a
-    /// [`Command::Torque`]), which is the bus's business, not the core's.
+    /// the samples before the present one are stepped first (see [`Self::step_next`]), so that
+    /// it takes effect at the present sample, as if no tick had been lost. `at_unix_ns` is its
+    /// timetag: a note's is when its strike lands; any other command with a future one is held
+    /// until its sample. Returns the last torque switch asked for meanwhile (a held one that came
+    /// due, or a [`Command::Torque`]), which is the bus's business, not the core's.
     pub fn apply(
         &mut self,
         command: Command,
@@ -667,9 +673,11 @@ impl ControlCore {
         now: u64,
         emit: &mut Emit<'_>,
     ) -> Option<bool> {
-        let present = self.samples.index_at(now);
-        let (_, mut torque) = self.step_until(present, false, emit);
-        let now = self.samples.time_of(present);
+        let mut torque = None;
+        while let Some(s) = self.step_next(now, false, emit) {
+            torque = s.torque.or(torque);
+        }
+        let now = self.samples.at_or_before(now);
         let mut emit = |e| emit(now, e);
         let emit = &mut emit;
         let at = at_unix_ns.map(|u| self.clock.to_core(u));
@@ -692,56 +700,48 @@ impl ControlCore {
             });
             return torque;
         }
-        torque = self.run(command, now, emit).or(torque);
-        torque
+        self.run(command, now, emit).or(torque)
     }
 
-    /// Step every sample from the last one computed up to the one due at core time `now`, each
-    /// at its instant: held commands and note actions due, ramps and shapers, strike holds.
-    /// Returns what was done: the samples stepped and the last torque switch a held command
-    /// asked for. Read the outputs with [`Self::outputs`].
+    /// Step every sample from the last one computed up to the one due at core time `now` (see
+    /// [`Self::step_next`]). Returns how many were stepped and the last torque switch a held
+    /// command asked for. Read the outputs with [`Self::outputs`].
     pub fn advance(&mut self, now: u64, emit: &mut Emit<'_>) -> Advanced {
-        let (samples, torque) = self.step_until(self.samples.index_at(now), true, emit);
-        Advanced { samples, torque }
+        let mut done = Advanced::default();
+        while let Some(s) = self.step_next(now, true, emit) {
+            done.samples += 1;
+            done.torque = s.torque.or(done.torque);
+        }
+        done
     }
 
-    /// Step the samples before the `present` one (and it too, with `with_present`); a gap
-    /// longer than `loop.max_gap_ms` is skipped instead, every joint held and the fault said.
-    /// Returns how many were stepped and the last torque switch of a held command that came
-    /// due.
-    fn step_until(
-        &mut self,
-        present: u64,
-        with_present: bool,
-        emit: &mut Emit<'_>,
-    ) -> (u64, Option<bool>) {
-        let until = present + u64::from(with_present);
-        let next = *self.next_sample.get_or_insert(present);
-        let mut from = next;
+    /// Step the next sample not computed yet, if it is due before the one due at core time `now`
+    /// (or is that one, `with_present`), at its own instant: held commands and note actions
+    /// due, ramps and shapers, strike holds. Its outputs are then [`Self::outputs`]. A caller
+    /// that logs every sample's command steps them one by one; the first call after a reset
+    /// starts at the present sample. A gap longer than `loop.max_gap_ms` is not caught up: every
+    /// joint is held from the present sample on and the fault said.
+    pub fn step_next(&mut self, now: u64, with_present: bool, emit: &mut Emit<'_>) -> Option<Stepped> {
+        let present = self.samples.index_at(now);
+        let mut next = *self.next_sample.get_or_insert(present);
         if present.saturating_sub(next) > self.max_gap {
             // The host stalled too long: a shaped move resumed now would no longer be the one
-            // planned for the mount. Hold everything from the present sample on.
+            // planned for the mount.
             let t = self.samples.time_of(present);
             let ms = (present - next) * 1000 / u64::from(self.samples.rate_hz());
             self.stop();
-            emit(
-                t,
-                RtEvent::Fault {
-                    joint: None,
-                    fault: Fault::HostStalled {
-                        ms: ms.min(u64::from(u32::MAX)) as u32,
-                    },
-                },
-            );
-            from = present;
+            let ms = ms.min(u64::from(u32::MAX)) as u32;
+            emit(t, RtEvent::Fault { joint: None, fault: Fault::HostStalled { ms } });
+            next = present;
         }
-        let mut torque = None;
-        for k in from..until {
-            let t = self.samples.time_of(k);
-            torque = self.step(t, &mut |e| emit(t, e)).or(torque);
+        if next > present || (next == present && !with_present) {
+            self.next_sample = Some(next);
+            return None;
         }
-        self.next_sample = Some(until.max(from));
-        (until.saturating_sub(from), torque)
+        self.next_sample = Some(next + 1);
+        let t = self.samples.time_of(next);
+        let torque = self.step(t, &mut |e| emit(t, e));
+        Some(Stepped { t_ns: t, torque })
     }
 
     fn run(&mut self, command: Command, now: u64, emit: &mut dyn FnMut(RtEvent)) -> Option<bool> {
@@ -883,6 +883,15 @@ impl ControlCore {
             }
         }
     }
+}
+
+/// One sample [`ControlCore::step_next`] computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stepped {
+    /// Its instant, core ns.
+    pub t_ns: u64,
+    /// The last torque switch a held command due then asked for.
+    pub torque: Option<bool>,
 }
 
 /// What one [`ControlCore::advance`] did.

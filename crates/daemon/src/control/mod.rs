@@ -7,6 +7,7 @@ pub mod core;
 pub mod dxl_link;
 pub mod event;
 pub mod fake;
+pub mod io_thread;
 pub mod link;
 pub mod ramp;
 pub mod samples;

@@ -41,9 +41,10 @@ use crate::config::Config;
 pub const RETRY_MS: u64 = 500;
 /// Longest the exit move to the rest pose may take before torque goes off anyway, ns.
 pub const EXIT_TIMEOUT_NS: u64 = 10_000_000_000;
-/// Reports held between two [`Supervisor::poll_event`] drains: a tick makes one command report
-/// per joint, at most one state report per joint and a few events; beyond this they are counted
-/// as dropped (see [`Supervisor::take_dropped`]).
+/// Reports held between two [`Supervisor::poll_event`] drains besides the command reports: at
+/// most one state report per joint and a few events a tick; beyond the room made they are
+/// counted as dropped (see [`Supervisor::take_dropped`]). The command reports, one per joint
+/// and sample, get room for the longest catch-up on top.
 pub const REPORT_CAPACITY: usize = 64;
 
 const MS: u64 = 1_000_000;
@@ -215,21 +216,31 @@ enum Step {
     FinalDisarm,
 }
 
-/// A fixed ring of reports.
+/// A ring of reports, allocated once.
 struct Outbox {
-    items: [(u64, Report); REPORT_CAPACITY],
+    items: Box<[(u64, Report)]>,
     head: usize,
     len: usize,
     dropped: u64,
 }
 
 impl Outbox {
+    fn new(capacity: usize) -> Self {
+        Outbox {
+            items: vec![(0, Report::Event(RtEvent::Bus(BusState::Connected))); capacity].into(),
+            head: 0,
+            len: 0,
+            dropped: 0,
+        }
+    }
+
     fn push(&mut self, t_ns: u64, report: Report) {
-        if self.len == REPORT_CAPACITY {
+        let capacity = self.items.len();
+        if self.len == capacity {
             self.dropped += 1;
             return;
         }
-        self.items[(self.head + self.len) % REPORT_CAPACITY] = (t_ns, report);
+        self.items[(self.head + self.len) % capacity] = (t_ns, report);
         self.len += 1;
     }
 
@@ -243,7 +254,7 @@ impl Outbox {
             return None;
         }
         let item = self.items[self.head];
-        self.head = (self.head + 1) % REPORT_CAPACITY;
+        self.head = (self.head + 1) % self.items.len();
         self.len -= 1;
         Some(item)
     }
@@ -296,6 +307,8 @@ impl Supervisor {
     /// A supervisor for `core` driving the servos `ids` (joint order); allocates here only.
     pub fn new(core: ControlCore, ids: &[u8], params: SupervisorParams) -> Self {
         let n = ids.len();
+        let catch_up = usize::try_from(core.max_gap_samples()).unwrap_or(usize::MAX / 2);
+        let capacity = (catch_up + 2).saturating_mul(n) + REPORT_CAPACITY;
         Self {
             core,
             p: SupervisorParams {
@@ -324,12 +337,7 @@ impl Supervisor {
             next_group: 0,
             next_read_at: 0,
             said_latency: false,
-            out: Outbox {
-                items: [(0, Report::Event(RtEvent::Bus(BusState::Connected))); REPORT_CAPACITY],
-                head: 0,
-                len: 0,
-                dropped: 0,
-            },
+            out: Outbox::new(capacity),
             bus_errors: 0,
             timeouts: 0,
             sim_stalls: 0,
@@ -431,6 +439,8 @@ impl Supervisor {
             Phase::Opening | Phase::Connecting => Err(NotYet),
             Phase::Running => {
                 self.now = now;
+                // It takes effect at the present sample: the ones before it first.
+                self.step_samples(now, false);
                 let mut emit = self.out.events(self.core.clock());
                 if let Some(on) = self.core.apply(command, at_unix_ns, now, &mut emit) {
                     self.torque_request = Some(on);
@@ -451,6 +461,7 @@ impl Supervisor {
                 self.event(RtEvent::Bus(BusState::StoppedWithoutBus));
             }
             Phase::Running => {
+                self.step_samples(now, false);
                 let mut emit = self.out.events(self.core.clock());
                 // Held commands do not run while exiting: a torque switch among them is moot.
                 self.core.apply(Command::Home, None, now, &mut emit);
@@ -482,35 +493,49 @@ impl Supervisor {
         };
     }
 
+    /// Step the core through every sample up to the one due at `now` (or the one before it,
+    /// without `with_present`), reporting each sample's command: the log holds the shaped
+    /// trajectory at every sample however the host ran the loop. The goals written next are the
+    /// last sample's.
+    fn step_samples(&mut self, now: u64, with_present: bool) {
+        let clock = self.core.clock();
+        loop {
+            let stepped = self
+                .core
+                .step_next(now, with_present, &mut self.out.events(clock));
+            let Some(stepped) = stepped else {
+                return;
+            };
+            // Timetagged commands do not run while exiting.
+            if self.phase == Phase::Running {
+                if let Some(on) = stepped.torque {
+                    self.torque_request = Some(on);
+                }
+            }
+            let t = clock.to_unix(stepped.t_ns);
+            for i in 0..self.goals.len() {
+                let output = self.core.output(i);
+                // The core clamps goals inside the joint's limits, so this conversion cannot
+                // fail; if it ever did, the previous goal stands.
+                if let Ok(ticks) = table::rad_to_ticks(output.goal) {
+                    self.goals[i].1 = ticks;
+                }
+                let goal = self.goals[i].1;
+                self.out.push(
+                    t,
+                    Report::Command {
+                        joint: i as JointIx,
+                        output,
+                        goal,
+                    },
+                );
+            }
+        }
+    }
+
     /// Step the core, report its commands, and choose the first operation of the tick.
     fn drive(&mut self, now: u64) -> Step {
-        let clock = self.core.clock();
-        let advanced = self.core.advance(now, &mut self.out.events(clock));
-        // Timetagged commands do not run while exiting.
-        if self.phase == Phase::Running {
-            if let Some(on) = advanced.torque {
-                self.torque_request = Some(on);
-            }
-        }
-        // The goals are the shaped trajectory at the present sample.
-        let t = clock.to_unix(self.core.samples().at_or_before(now));
-        for i in 0..self.goals.len() {
-            let output = self.core.output(i);
-            // The core clamps goals inside the joint's limits, so this conversion cannot fail;
-            // if it ever did, the previous goal stands.
-            if let Ok(ticks) = table::rad_to_ticks(output.goal) {
-                self.goals[i].1 = ticks;
-            }
-            let goal = self.goals[i].1;
-            self.out.push(
-                t,
-                Report::Command {
-                    joint: i as JointIx,
-                    output,
-                    goal,
-                },
-            );
-        }
+        self.step_samples(now, true);
         if self.reading.is_some() {
             Step::Collect
         } else {

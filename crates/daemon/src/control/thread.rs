@@ -7,8 +7,8 @@
 //!
 //! A tick the host wakes a period or more late is *late*: the core steps the samples it missed
 //! before it writes the present goal, so the motion keeps its timing, and the tick after it
-//! sleeps to the next grid instant (no burst of ticks). A tick whose own work runs past the next
-//! instant is an *overrun*. Both are counted in `/stats`; a late share above
+//! sleeps to the next grid instant (no burst of ticks). A tick whose own work takes a period or
+//! more is an *overrun*. Both are counted in `/stats`; a late share above
 //! [`LATE_WARN_PERMILLE`] over a [`LATE_WINDOW_S`] window is said once (the host is too busy).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -75,9 +75,10 @@ impl<L: ServoLink> ControlLoop<'_, L> {
     pub fn run(mut self) -> RunReport {
         if self.rt_priority > 0 {
             // Said once, before the loop starts (logging is not allowed inside it).
-            rt::request_realtime(self.rt_priority).log();
+            rt::request_realtime(self.rt_priority).log("control thread");
         }
         let grid = self.sup.core().samples();
+        let period_ns = grid.time_of(1);
         let mut window = JitterHistogram::new();
         let mut total = JitterHistogram::new();
         let mut latency = JitterHistogram::new();
@@ -150,14 +151,13 @@ impl<L: ServoLink> ControlLoop<'_, L> {
                 window.clear();
                 self.push(stats);
             }
-            // The next instant of the grid after the work: a tick that overran it skips to the
-            // one after, and the core catches up what it skipped.
+            // The next instant of the grid after the work (one the work ran past is skipped, and
+            // the core catches up its sample at the tick after).
             let done = rt::monotonic_ns();
-            next = grid.next_after(now);
-            if done >= next {
+            if done - now >= period_ns {
                 r.overruns += 1;
-                next = grid.next_after(done);
             }
+            next = grid.next_after(done);
         }
         self.shared.finished.store(true, Ordering::Release);
         RunReport {

@@ -62,7 +62,7 @@ pub struct LoopStats {
     pub late_ticks: u64,
     /// The longest time one tick caught up since start, ms.
     pub catch_up_max_ms: f64,
-    /// Ticks whose work ran past the next tick's instant since start.
+    /// Ticks whose own work took a sample period or more, since start.
     pub overruns: u64,
     /// Tick wake-up lateness over the last second: median, 99th percentile, largest, us.
     pub jitter_p50_us: f64,
