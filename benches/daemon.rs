@@ -14,7 +14,7 @@ use thirdarm_daemon::command::Command;
 use thirdarm_daemon::config::Config;
 use thirdarm_daemon::config::MAX_JOINTS;
 use thirdarm_daemon::control::core::ControlCore;
-use thirdarm_daemon::control::fake::FakeLink;
+use thirdarm_daemon::control::fake::{FakeLink, VirtualLink};
 use thirdarm_daemon::control::link::{run_tick, ServoReading};
 use thirdarm_daemon::control::schedule::ClockOffset;
 use thirdarm_daemon::control::supervisor::{Phase, Supervisor, SupervisorParams};

@@ -13,7 +13,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-use dynamixel::sim::{HornLoad, PtySim, PtySimHandle, SimServoConfig};
+use dynamixel::sim::{HornLoad, PtySim, PtySimHandle, SimBus, SimServoConfig};
 use rand::rngs::SmallRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -74,21 +74,48 @@ impl LinkAngle {
 /// Instead, `wall - simulated` is the simulation's origin plus a lag that is never negative, so
 /// its smallest value so far estimates the origin, and a sample is stamped origin + simulated
 /// time: evenly spaced, on the same clock as the control ticks' stamps.
+///
+/// On a virtual clock (a test's, [`SimTime::Virtual`]) the origin is given and the wall clock
+/// never asked.
 #[derive(Debug, Clone, Copy, Default)]
 struct SimClock {
     elapsed_ns: u64,
     origin_ns: Option<u64>,
+    fixed: bool,
+}
+
+/// Which clock the simulated arm stamps its samples and contacts with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SimTime {
+    /// The wall clock: the arm is served in real time (`run --sim`).
+    #[default]
+    Wall,
+    /// A virtual clock: simulated time 0 is this Unix time, ns (tests on a virtual clock).
+    Virtual(u64),
 }
 
 impl SimClock {
+    fn new(time: SimTime) -> Self {
+        match time {
+            SimTime::Wall => SimClock::default(),
+            SimTime::Virtual(origin) => SimClock {
+                elapsed_ns: 0,
+                origin_ns: Some(origin),
+                fixed: true,
+            },
+        }
+    }
+
     /// Advance by `dt_ns` of simulated time, stepped at Unix time `wall_ns`; the Unix time of
     /// the instant reached.
     fn advance(&mut self, dt_ns: u64, wall_ns: u64) -> u64 {
         self.elapsed_ns += dt_ns;
-        let origin = wall_ns.saturating_sub(self.elapsed_ns);
-        let origin = self.origin_ns.map_or(origin, |o| o.min(origin));
-        self.origin_ns = Some(origin);
-        origin + self.elapsed_ns
+        if !self.fixed {
+            let origin = wall_ns.saturating_sub(self.elapsed_ns);
+            let origin = self.origin_ns.map_or(origin, |o| o.min(origin));
+            self.origin_ns = Some(origin);
+        }
+        self.unix_at(self.elapsed_ns)
     }
 
     /// The Unix time of the simulated instant `sim_ns` (as estimated so far).
@@ -126,6 +153,17 @@ impl ElasticMount {
         position: f64,
         imu: Option<(LogSender, usize)>,
     ) -> Result<(Self, Arc<LinkAngle>), shaper::ShaperError> {
+        Self::on(SimTime::Wall, wn, zeta, position, imu)
+    }
+
+    /// [`Self::new`], its link samples stamped on `time`.
+    pub fn on(
+        time: SimTime,
+        wn: f64,
+        zeta: f64,
+        position: f64,
+        imu: Option<(LogSender, usize)>,
+    ) -> Result<(Self, Arc<LinkAngle>), shaper::ShaperError> {
         let model = SecondOrder::new(wn, zeta)?;
         let angle = Arc::new(LinkAngle::default());
         angle.set(position);
@@ -137,7 +175,7 @@ impl ElasticMount {
                 angle: angle.clone(),
                 imu,
                 imu_error: None,
-                clock: SimClock::default(),
+                clock: SimClock::new(time),
                 next_sample_ns: 0,
             },
             angle,
@@ -227,10 +265,26 @@ pub struct SimArm {
     pub link: Arc<LinkAngle>,
 }
 
-/// Serve the config's servos on a pty at `link_path`, the mount on `cfg.sim.mount_joint` and,
-/// with `cfg.sim.drum_heads`, the drums under every striking joint. `log` takes the IMU's link
-/// angles and the drums' contacts.
-pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::Result<SimArm> {
+/// The simulated arm, to be served: its servos, the loads on their horns, and the mount's link
+/// angle.
+pub struct SimArmParts {
+    /// The config's servos, at their rest angles.
+    pub servos: Vec<SimServoConfig>,
+    /// The mount on `cfg.sim.mount_joint`'s horn, the drums under every striking joint.
+    pub loads: Vec<(u8, Box<dyn HornLoad>)>,
+    /// The mount's link angle.
+    pub link: Arc<LinkAngle>,
+}
+
+/// The config's simulated arm: the mount on `cfg.sim.mount_joint` (its IMU's link angles to
+/// `imu`, the log) and, with `cfg.sim.drum_heads`, the drums under every striking joint, each
+/// telling its contacts to the sink `contacts` makes for it; all stamped on `time`.
+pub fn parts(
+    cfg: &Config,
+    time: SimTime,
+    imu: Option<LogSender>,
+    mut contacts: impl FnMut() -> Option<drums::ContactSink>,
+) -> anyhow::Result<SimArmParts> {
     let servos: Vec<SimServoConfig> = cfg
         .joints
         .iter()
@@ -243,11 +297,12 @@ pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::
     let mount_ix = cfg.sim.mount_joint.get();
     let mount_joint = &cfg.joints[mount_ix];
     let pose = Pose::at_rest(cfg);
-    let (mount, link) = ElasticMount::new(
+    let (mount, link) = ElasticMount::on(
+        time,
         cfg.sim.mount_wn,
         cfg.sim.mount_zeta,
         mount_joint.rest,
-        log.clone().map(|s| (s, mount_ix)),
+        imu.map(|s| (s, mount_ix)),
     )?;
     let mount = mount.with_imu_error(cfg.sim.imu_noise, cfg.sim.imu_bias, cfg.sim.imu_seed);
     let mount = match cfg.sim.arm {
@@ -260,12 +315,7 @@ pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::
         let heads = cfg
             .sim
             .drum_heads
-            .then(|| {
-                let sink = log.clone().map(|log| -> drums::ContactSink {
-                    Box::new(move |t_ns, msg| log.send(Record::Contact { t_ns, msg }))
-                });
-                drums::DrumHeads::for_joint(cfg, i, pose.clone(), sink)
-            })
+            .then(|| drums::DrumHeads::for_joint(cfg, i, time, pose.clone(), contacts()))
             .flatten();
         // The mount's joint carries the mount (a striking joint on a mount is not simulated).
         let load: Box<dyn HornLoad> = match (mount.take_if(|_| i == mount_ix), heads) {
@@ -275,8 +325,42 @@ pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::
         };
         loads.push((j.id, Box::new(pose::Probed::new(pose.clone(), i, load))));
     }
-    let pty = PtySim::spawn(link_path, servos, cfg.bus.baud, loads)?;
-    Ok(SimArm { pty, link })
+    Ok(SimArmParts {
+        servos,
+        loads,
+        link,
+    })
+}
+
+/// Serve the config's simulated arm ([`parts`]) on a pty at `link_path`, in real time. `log`
+/// takes the IMU's link angles and the drums' contacts.
+pub fn spawn(cfg: &Config, link_path: &Path, log: Option<LogSender>) -> anyhow::Result<SimArm> {
+    let contacts = || {
+        log.clone().map(|log| -> drums::ContactSink {
+            Box::new(move |t_ns, msg| log.send(Record::Contact { t_ns, msg }))
+        })
+    };
+    let arm = parts(cfg, SimTime::Wall, log.clone(), contacts)?;
+    let pty = PtySim::spawn(link_path, arm.servos, cfg.bus.baud, arm.loads)?;
+    Ok(SimArm {
+        pty,
+        link: arm.link,
+    })
+}
+
+/// The config's simulated arm ([`parts`]) on a simulated bus on a virtual clock whose time 0 is
+/// Unix time `unix_origin_ns`: the drums tell their contacts to `contacts`.
+pub fn virtual_bus(
+    cfg: &Config,
+    unix_origin_ns: u64,
+    contacts: impl FnMut() -> Option<drums::ContactSink>,
+) -> anyhow::Result<(SimBus, Arc<LinkAngle>)> {
+    let arm = parts(cfg, SimTime::Virtual(unix_origin_ns), None, contacts)?;
+    let mut bus = SimBus::new(&arm.servos, cfg.bus.baud);
+    for (id, load) in arm.loads {
+        bus.set_load(id, load);
+    }
+    Ok((bus, arm.link))
 }
 
 #[cfg(test)]

@@ -510,6 +510,7 @@ fn a_state_read_too_long_for_one_tick_is_split_into_groups_spread_over_the_cycle
     let mut r = rig_with(&cfg, [0.0; 4]);
     assert!(r.tick_until(100, |r| r.sup.phase() == Phase::Running));
     r.reports.clear();
+    r.reported_at.clear();
     r.ticks(1000);
     let times = |joint: u8| -> Vec<u64> {
         r.reports
@@ -529,4 +530,77 @@ fn a_state_read_too_long_for_one_tick_is_split_into_groups_spread_over_the_cycle
         "{a:?} {b:?}"
     );
     assert!(a.windows(2).all(|w| w[1] - w[0] == 10_000_000), "{a:?}");
+}
+
+/// A USB adapter's latency delays when readings are seen, never a tick: at 1 ms (a U2D2 with
+/// its latency timer set) no tick waits and every reading reaches the core within 2 ms of its
+/// request; at 16 ms (the timer's default) the loop says so once at start, the readings come
+/// that late, and the goals follow the same trajectory at every tick.
+#[test]
+fn an_adapters_latency_delays_the_readings_and_never_a_tick() {
+    let cfg = Config::builtin_sim();
+    let run = |latency_ms: u64| {
+        let mut link = FakeLink::new(&IDS, &[0.0; 4]);
+        link.set_latency(latency_ms * 1_000_000);
+        let mut r = Rig::new(&cfg, link);
+        assert!(r.tick_until(500, |r| r.sup.phase() == Phase::Running));
+        r.send(move_to(&cfg, "shoulder", 1.0));
+        let goals = r.link.servo(1).goals_obeyed;
+        r.ticks(3000);
+        assert_eq!(
+            r.link.servo(1).goals_obeyed - goals,
+            3000,
+            "a goal every tick"
+        );
+        let delays: Vec<u64> = r
+            .reports
+            .iter()
+            .zip(&r.reported_at)
+            .filter(|((_, rep), _)| matches!(rep, Report::State { .. }))
+            .map(|(&(t, _), &seen)| seen - t)
+            .collect();
+        (r, delays)
+    };
+    let (fast, delays) = run(1);
+    assert_eq!(fast.overruns, 0);
+    assert!(delays.len() >= 4 * 590, "{} readings", delays.len());
+    assert!(delays.iter().all(|&d| d <= 2_000_000), "{delays:?}");
+    let slow_adapter = |r: &Rig| {
+        r.events()
+            .into_iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    RtEvent::Fault {
+                        fault: Fault::SlowAdapter { .. },
+                        ..
+                    }
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(slow_adapter(&fast), []);
+
+    let (slow, delays) = run(16);
+    assert_eq!(slow.overruns, 0);
+    assert_eq!(
+        slow_adapter(&slow),
+        [fault(None, Fault::SlowAdapter { ms: 16 })]
+    );
+    assert!(
+        delays
+            .iter()
+            .all(|&d| (16_000_000..=17_000_000).contains(&d)),
+        "{delays:?}"
+    );
+    assert!(
+        delays.len() >= 4 * 150,
+        "one read at a time: {} readings",
+        delays.len()
+    );
+    // The same shaped trajectory, sample for sample.
+    let (a, b) = (fast.shaped(0), slow.shaped(0));
+    assert!(a.len() >= 3000 && b.len() >= 3000);
+    assert_eq!(a[a.len() - 3000..], b[b.len() - 3000..]);
+    assert_eq!(a.last(), Some(&1.0), "the move ended");
 }

@@ -734,7 +734,10 @@ impl<P: Port> Bus<P> {
         let count = expect.clone().count();
         let reply_bytes = expect.clone().map(|(_, l)| status_len(l)).sum();
         let (wait, deadline) = self.sent(at, n, count, reply_bytes);
-        let g = self.gather.as_mut().expect("the gather is put back after each use");
+        let g = self
+            .gather
+            .as_mut()
+            .expect("the gather is put back after each use");
         g.begin(expect, wait, deadline);
     }
 

@@ -319,14 +319,23 @@ fn a_started_read_is_gathered_at_later_polls_and_writes_wait_only_for_the_wire()
     assert_eq!(bus.port().now() - start, timing::wire_time(request, BAUD));
     assert!(bus.read_pending());
     let (mut data, mut res) = ([0u8; 12], [Err(ReplyError::Timeout(Duration::ZERO)); 3]);
-    assert!(!bus.poll_read(&mut data, &mut res).unwrap(), "nothing has arrived");
+    assert!(
+        !bus.poll_read(&mut data, &mut res).unwrap(),
+        "nothing has arrived"
+    );
     // The next goals go out once the replies are off the wire: their bus time, no latency.
     let busy = t.bus_time(BAUD, request, 3, 3 * status_len(4));
     bus.sync_write(mx64::GOAL_POSITION, &goals).unwrap();
     let write = timing::wire_time(timing::sync_write_len(3, 4), BAUD);
     assert_eq!(bus.port().now() - start, busy + write);
-    assert!(busy + write < busy + latency, "the write did not wait for the host");
-    assert!(!bus.poll_read(&mut data, &mut res).unwrap(), "still in the adapter");
+    assert!(
+        busy + write < busy + latency,
+        "the write did not wait for the host"
+    );
+    assert!(
+        !bus.poll_read(&mut data, &mut res).unwrap(),
+        "still in the adapter"
+    );
     // Once the adapter hands them over, one poll takes them all.
     bus.port_mut().advance_to(start + busy + latency);
     assert!(bus.poll_read(&mut data, &mut res).unwrap());
@@ -335,7 +344,10 @@ fn a_started_read_is_gathered_at_later_polls_and_writes_wait_only_for_the_wire()
         assert_eq!(res[i], Ok(Default::default()), "servo {}", ids[i]);
         assert_eq!(&data[4 * i..4 * i + 4], &b.as_ref().unwrap().data[..]);
     }
-    assert!(bus.poll_read(&mut data, &mut res).unwrap(), "no read outstanding");
+    assert!(
+        bus.poll_read(&mut data, &mut res).unwrap(),
+        "no read outstanding"
+    );
 }
 
 /// A silent servo of a split-phase read is a timeout only once the read's deadline has passed;
@@ -353,7 +365,10 @@ fn a_started_read_gives_up_on_a_missing_reply_at_its_deadline() {
     let (mut data, mut res) = ([0u8; 12], [Err(ReplyError::Timeout(Duration::ZERO)); 3]);
     bus.port_mut()
         .advance_to(start + wait - Duration::from_micros(1));
-    assert!(!bus.poll_read(&mut data, &mut res).unwrap(), "before the deadline");
+    assert!(
+        !bus.poll_read(&mut data, &mut res).unwrap(),
+        "before the deadline"
+    );
     bus.port_mut().advance_to(start + wait);
     assert!(bus.poll_read(&mut data, &mut res).unwrap());
     assert!(res[0].is_ok() && res[2].is_ok(), "{res:?}");

@@ -351,10 +351,13 @@ impl ControlCore {
             velocity,
         };
         if let Some(met) = self.contacts.observe(joint as JointIx, sample) {
-            emit(t_ns, RtEvent::NotePlayed {
-                note: self.notes[usize::from(met.note)].note,
-                lateness_s: met.lateness_s,
-            });
+            emit(
+                t_ns,
+                RtEvent::NotePlayed {
+                    note: self.notes[usize::from(met.note)].note,
+                    lateness_s: met.lateness_s,
+                },
+            );
         }
     }
 
@@ -721,7 +724,12 @@ impl ControlCore {
     /// that logs every sample's command steps them one by one; the first call after a reset
     /// starts at the present sample. A gap longer than `loop.max_gap_ms` is not caught up: every
     /// joint is held from the present sample on and the fault said.
-    pub fn step_next(&mut self, now: u64, with_present: bool, emit: &mut Emit<'_>) -> Option<Stepped> {
+    pub fn step_next(
+        &mut self,
+        now: u64,
+        with_present: bool,
+        emit: &mut Emit<'_>,
+    ) -> Option<Stepped> {
         let present = self.samples.index_at(now);
         let mut next = *self.next_sample.get_or_insert(present);
         if present.saturating_sub(next) > self.max_gap {
@@ -731,7 +739,13 @@ impl ControlCore {
             let ms = (present - next) * 1000 / u64::from(self.samples.rate_hz());
             self.stop();
             let ms = ms.min(u64::from(u32::MAX)) as u32;
-            emit(t, RtEvent::Fault { joint: None, fault: Fault::HostStalled { ms } });
+            emit(
+                t,
+                RtEvent::Fault {
+                    joint: None,
+                    fault: Fault::HostStalled { ms },
+                },
+            );
             next = present;
         }
         if next > present || (next == present && !with_present) {

@@ -28,6 +28,10 @@ pub struct DxlLink<P: Port = Serial> {
     /// `None` until [`ServoLink::open`] first succeeds.
     bus: Option<Bus<P>>,
     latency_us: Option<u32>,
+    /// The bus's timing as configured (taken when first needed): the split-phase read's. The
+    /// calls that wait for a reply connect the servos, which may still have the factory's
+    /// Return Delay Time then, and allow for it.
+    configured: Option<Timing>,
     data: [u8; STATE_LEN as usize * MAX_SERVOS],
     acks: [Result<Ack, ReplyError>; MAX_SERVOS],
     /// The state read out: how many servos, and when it was sent (wall clock, for the stall
@@ -82,6 +86,7 @@ impl<P: Port> DxlLink<P> {
             opener,
             bus,
             latency_us: None,
+            configured: None,
             data: [0; STATE_LEN as usize * MAX_SERVOS],
             acks: [Ok(Ack::default()); MAX_SERVOS],
             asked: None,
@@ -89,9 +94,33 @@ impl<P: Port> DxlLink<P> {
         }
     }
 
-    /// The bus, once open (to look at a simulated bus, or advance its clock).
+    /// The bus, once open (to look at a simulated bus).
+    pub fn bus(&self) -> Option<&Bus<P>> {
+        self.bus.as_ref()
+    }
+
+    /// The bus, once open (to change a simulated bus, or advance its clock).
     pub fn bus_mut(&mut self) -> Option<&mut Bus<P>> {
         self.bus.as_mut()
+    }
+
+    /// Deadlines for the calls that wait for a reply (`waiting`), or for the control loop's
+    /// split-phase read, which assumes the configured return delay.
+    fn timing_for(&mut self, waiting: bool) {
+        let Some(bus) = self.bus.as_mut() else {
+            return;
+        };
+        let configured = *self.configured.get_or_insert_with(|| bus.timing());
+        let timing = if waiting {
+            let factory = dynamixel::timing::return_delay(mx64::RETURN_DELAY_TIME.default as u8);
+            Timing {
+                return_delay: configured.return_delay.max(factory),
+                ..configured
+            }
+        } else {
+            configured
+        };
+        bus.set_timing(timing);
     }
 
     /// `error` of a transaction begun at `since`, a timeout excused when the simulator stalled
@@ -110,12 +139,13 @@ impl<P: Port> DxlLink<P> {
         &mut self,
         f: impl FnOnce(&mut Self) -> Result<T, LinkError>,
     ) -> Result<T, LinkError> {
+        self.timing_for(true);
         let since = Instant::now();
         f(self).map_err(|e| self.classify(since, e))
     }
 
     /// The open bus, or [`LinkError::Disconnected`] before it was opened.
-    fn bus(&mut self) -> Result<&mut Bus<P>, LinkError> {
+    fn open_bus(&mut self) -> Result<&mut Bus<P>, LinkError> {
         self.bus.as_mut().ok_or(LinkError::Disconnected)
     }
 
@@ -130,18 +160,13 @@ impl<P: Port> DxlLink<P> {
         for (v, &id) in values.iter_mut().zip(ids) {
             v.0 = id;
         }
-        self.bus()?
+        self.open_bus()?
             .sync_write(reg, &values[..ids.len()])
             .map_err(|e| link_error(&e))
     }
 
     /// The outcomes of the last state read, `n` servos asked at `since`, into `out`.
-    fn decode_states(
-        &self,
-        n: usize,
-        since: Instant,
-        out: &mut [Result<ServoReading, LinkError>],
-    ) {
+    fn decode_states(&self, n: usize, since: Instant, out: &mut [Result<ServoReading, LinkError>]) {
         let len = usize::from(STATE_LEN);
         for (i, o) in out.iter_mut().enumerate().take(n) {
             *o = match &self.acks[i] {
@@ -188,7 +213,7 @@ pub fn decode_state(block: &[u8], alert: bool) -> ServoReading {
 
 impl<P: Port> ServoLink for DxlLink<P> {
     fn write_goals(&mut self, goals: &[(u8, i32)]) -> Result<(), LinkError> {
-        self.bus()?
+        self.open_bus()?
             .sync_write(mx64::GOAL_POSITION, goals)
             .map_err(|e| link_error(&e))
     }
@@ -202,6 +227,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
         let len = usize::from(STATE_LEN);
         let since = Instant::now();
         self.asked = None;
+        self.timing_for(true);
         let bus = self.bus.as_mut().ok_or(LinkError::Disconnected)?;
         bus.sync_read_bytes_into(
             STATE_ADDRESS,
@@ -217,8 +243,9 @@ impl<P: Port> ServoLink for DxlLink<P> {
 
     fn request_states(&mut self, ids: &[u8]) -> Result<(), LinkError> {
         self.asked = None;
+        self.timing_for(false);
         let since = Instant::now();
-        self.bus()?
+        self.open_bus()?
             .start_sync_read(STATE_ADDRESS, STATE_LEN, ids)
             .map_err(|e| link_error(&e))?;
         self.asked = Some((ids.len(), since));
@@ -251,7 +278,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
     fn model_number(&mut self, id: u8) -> Result<u16, LinkError> {
         self.timed(|l| {
             let mut b = [0u8; 2];
-            l.bus()?
+            l.open_bus()?
                 .read_bytes(id, mx64::MODEL_NUMBER.address, &mut b)
                 .map_err(|e| link_error(&e))?;
             Ok(u16::from_le_bytes(b))
@@ -261,7 +288,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
     fn read_hardware_error(&mut self, id: u8) -> Result<u8, LinkError> {
         self.timed(|l| {
             let mut b = [0u8; 1];
-            l.bus()?
+            l.open_bus()?
                 .read_bytes(id, mx64::HARDWARE_ERROR_STATUS.address, &mut b)
                 .map_err(|e| link_error(&e))?;
             Ok(b[0])
@@ -272,7 +299,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
         let want = (us / 2).min(254) as u8;
         self.timed(|l| {
             let mut b = [0u8; 1];
-            let bus = l.bus()?;
+            let bus = l.open_bus()?;
             bus.read_bytes(id, mx64::RETURN_DELAY_TIME.address, &mut b)
                 .map_err(|e| link_error(&e))?;
             if b[0] == want {
@@ -301,7 +328,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
         // Max (48) and Min (52) Position Limit are adjacent: one read.
         let mut b = [0u8; 8];
         self.timed(|l| {
-            l.bus()?
+            l.open_bus()?
                 .read_bytes(id, mx64::MAX_POSITION_LIMIT.address, &mut b)
                 .map_err(|e| link_error(&e))
         })?;

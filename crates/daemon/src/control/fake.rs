@@ -15,14 +15,18 @@
 //! torque off the arm can be moved by hand).
 
 use std::collections::VecDeque;
+use std::time::Duration;
+
+use dynamixel::sim::SimBus;
 
 use dynamixel::table;
 
 use super::core::ControlCore;
+use super::dxl_link::DxlLink;
 use super::event::RtEvent;
 use super::link::{run_tick, LinkError, ServoLink, ServoReading};
 use super::schedule::ClockOffset;
-use super::supervisor::{Report, Supervisor, SupervisorParams};
+use super::supervisor::{Phase, Report, Supervisor, SupervisorParams};
 use crate::command::Command;
 use crate::config::{Config, MAX_JOINTS};
 
@@ -98,6 +102,8 @@ pub struct FakeLink {
     asked: Option<Asked>,
     /// Time the link's calls held their caller so far, ns.
     pub held_ns: u64,
+    /// `held_ns` when the time was last set.
+    held_at_set: u64,
     /// Goal writes that waited for a state read's replies to leave the wire.
     pub wire_waits: u64,
     open: bool,
@@ -140,6 +146,7 @@ impl FakeLink {
             latency_ns: 0,
             asked: None,
             held_ns: 0,
+            held_at_set: 0,
             wire_waits: 0,
             open: false,
             plugged: true,
@@ -148,11 +155,6 @@ impl FakeLink {
             rng: 0x9e37_79b9_7f4a_7c15,
             open_attempts: 0,
         }
-    }
-
-    /// The virtual time now, ns (the watchdog measures gaps on it).
-    pub fn set_time(&mut self, now_ns: u64) {
-        self.now = now_ns;
     }
 
     /// Replies reach the host `ns` after they left the wire, as through a USB adapter whose
@@ -405,29 +407,66 @@ impl ServoLink for FakeLink {
     }
 }
 
-/// A [`Supervisor`] for a config driving a [`FakeLink`] on a virtual clock, as the control thread
-/// drives the real link: commands are held while the supervisor cannot take them, as the
+/// A link on a virtual clock, which a [`Rig`] drives: the fake servos, or the simulated bus
+/// through the real transport ([`DxlLink`] over [`SimBus`]).
+pub trait VirtualLink: ServoLink {
+    /// Virtual time is now `now_ns`: the link and its servos catch up with it.
+    fn set_time(&mut self, now_ns: u64);
+    /// The link's own clock, ns: ahead of the time last set by what its calls since held their
+    /// caller.
+    fn clock_ns(&self) -> u64;
+}
+
+impl VirtualLink for FakeLink {
+    fn set_time(&mut self, now_ns: u64) {
+        // The watchdog measures gaps on it.
+        self.now = now_ns;
+        self.held_at_set = self.held_ns;
+    }
+
+    fn clock_ns(&self) -> u64 {
+        self.now + (self.held_ns - self.held_at_set)
+    }
+}
+
+impl VirtualLink for DxlLink<SimBus> {
+    fn set_time(&mut self, now_ns: u64) {
+        if let Some(bus) = self.bus_mut() {
+            bus.port_mut().advance_to(Duration::from_nanos(now_ns));
+        }
+    }
+
+    fn clock_ns(&self) -> u64 {
+        self.bus().map_or(0, |b| b.port().now().as_nanos() as u64)
+    }
+}
+
+/// A [`Supervisor`] for a config driving a [`VirtualLink`] on a virtual clock, as the control
+/// thread drives the real link: commands are held while the supervisor cannot take them, as the
 /// command queue holds them.
-pub struct Rig {
+pub struct Rig<L: VirtualLink = FakeLink> {
     /// The supervisor under test.
     pub sup: Supervisor,
     /// Its bus.
-    pub link: FakeLink,
+    pub link: L,
     /// Tick time of the next tick, ns.
     pub now: u64,
     /// Tick period, ns.
     pub period: u64,
     /// Everything reported so far, with its time.
     pub reports: Vec<(u64, Report)>,
-    /// Ticks whose bus calls held them past the next tick.
+    /// The tick time at which each of `reports` was reported.
+    pub reported_at: Vec<u64>,
+    /// Ticks while driving the servos whose bus calls held them past the next tick (connecting
+    /// waits for replies; nothing is driven then).
     pub overruns: u64,
-    held: VecDeque<Command>,
+    held: VecDeque<(Command, Option<u64>)>,
     readings: [Result<ServoReading, LinkError>; MAX_JOINTS],
 }
 
-impl Rig {
+impl<L: VirtualLink> Rig<L> {
     /// A rig for `cfg` over `link`, the clocks' offset 0 (report times are tick times).
-    pub fn new(cfg: &Config, link: FakeLink) -> Rig {
+    pub fn new(cfg: &Config, link: L) -> Rig<L> {
         let core = ControlCore::new(cfg, ClockOffset::default()).expect("the config's shapers fit");
         let ids: Vec<u8> = cfg.joints.iter().map(|j| j.id).collect();
         let params = SupervisorParams::from_config(cfg);
@@ -437,6 +476,7 @@ impl Rig {
             now: 1_000_000,
             period: 1_000_000_000 / u64::from(cfg.control_loop.rate_hz),
             reports: Vec::new(),
+            reported_at: Vec::new(),
             overruns: 0,
             held: VecDeque::new(),
             readings: [Ok(ServoReading::default()); MAX_JOINTS],
@@ -445,7 +485,12 @@ impl Rig {
 
     /// Send a command (taken at the next tick, or held until the supervisor can take it).
     pub fn send(&mut self, command: Command) {
-        self.held.push_back(command);
+        self.held.push_back((command, None));
+    }
+
+    /// Send a command timetagged for Unix time `at_unix_ns` (here the tick time).
+    pub fn send_at(&mut self, command: Command, at_unix_ns: u64) {
+        self.held.push_back((command, Some(at_unix_ns)));
     }
 
     /// Commands sent and not taken yet.
@@ -457,9 +502,9 @@ impl Rig {
     pub fn tick(&mut self) {
         let now = self.now;
         self.link.set_time(now);
-        let held = self.link.held_ns;
-        while let Some(&c) = self.held.front() {
-            if self.sup.handle_command(now, c, None).is_err() {
+        let driving = self.sup.phase() == Phase::Running;
+        while let Some(&(c, at)) = self.held.front() {
+            if self.sup.handle_command(now, c, at).is_err() {
                 break;
             }
             self.held.pop_front();
@@ -474,11 +519,15 @@ impl Rig {
         );
         while let Some(r) = self.sup.poll_event() {
             self.reports.push(r);
+            self.reported_at.push(now);
         }
-        if self.link.held_ns - held >= self.period {
+        // As the control thread: the work's time is what the link's calls held it, and the next
+        // tick is the first after the work.
+        let done = self.link.clock_ns().max(now);
+        if driving && done - now >= self.period {
             self.overruns += 1;
         }
-        self.now += self.period;
+        self.now = (now + self.period).max(self.sup.core().samples().next_after(done));
     }
 
     /// `n` ticks.
@@ -489,7 +538,7 @@ impl Rig {
     }
 
     /// Tick until `done` holds, at most `max` ticks; whether it held.
-    pub fn tick_until(&mut self, max: u64, mut done: impl FnMut(&Rig) -> bool) -> bool {
+    pub fn tick_until(&mut self, max: u64, mut done: impl FnMut(&Rig<L>) -> bool) -> bool {
         for _ in 0..max {
             if done(self) {
                 return true;
@@ -509,6 +558,7 @@ impl Rig {
         self.sup.handle_shutdown(self.now);
         while let Some(r) = self.sup.poll_event() {
             self.reports.push(r);
+            self.reported_at.push(self.now);
         }
     }
 

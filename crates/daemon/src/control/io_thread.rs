@@ -70,6 +70,8 @@ enum Call {
 }
 
 /// What a call that waits for its answer got.
+// Messages live in queues allocated once; boxing the readings would allocate at every read.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 enum Answer {
     Done,
@@ -118,16 +120,18 @@ impl IoLink {
         let (calls, call_rx) = rtrb::RingBuffer::new(QUEUE);
         let (response_tx, responses) = rtrb::RingBuffer::new(QUEUE);
         let stop = Arc::new(AtomicBool::new(false));
-        let thread = std::thread::Builder::new().name("thirdarm-bus".into()).spawn({
-            let stop = stop.clone();
-            move || {
-                if rt_priority > 0 {
-                    // Said once, before it serves anything.
-                    crate::rt::request_realtime(rt_priority).log("bus thread");
+        let thread = std::thread::Builder::new()
+            .name("thirdarm-bus".into())
+            .spawn({
+                let stop = stop.clone();
+                move || {
+                    if rt_priority > 0 {
+                        // Said once, before it serves anything.
+                        crate::rt::request_realtime(rt_priority).log("bus thread");
+                    }
+                    serve(link, call_rx, response_tx, &stop);
                 }
-                serve(link, call_rx, response_tx, &stop);
-            }
-        })?;
+            })?;
         Ok(IoLink {
             calls,
             responses,
@@ -358,7 +362,9 @@ fn serve<L: ServoLink>(
                     link.read_states(ids.get(), &mut r[..ids.n])
                         .map(|()| Answer::States(r, ids.n))
                 }
-                Call::Open => link.open().map(|()| Answer::Opened(link.adapter_latency_us())),
+                Call::Open => link
+                    .open()
+                    .map(|()| Answer::Opened(link.adapter_latency_us())),
                 Call::Model(id) => link.model_number(id).map(Answer::Model),
                 Call::HardwareError(id) => link.read_hardware_error(id).map(Answer::HardwareError),
                 Call::ReturnDelay(id, us) => {
@@ -434,7 +440,10 @@ mod tests {
         link.request_states(&IDS).unwrap();
         let mut out = [Err(LinkError::Timeout); 4];
         until(|| link.collect_states(&mut out).unwrap().then_some(()));
-        assert!(out.iter().all(|r| r.is_ok_and(|r| r.position == 0.0)), "{out:?}");
+        assert!(
+            out.iter().all(|r| r.is_ok_and(|r| r.position == 0.0)),
+            "{out:?}"
+        );
         assert_eq!(link.collect_states(&mut out), Ok(true), "none out");
     }
 

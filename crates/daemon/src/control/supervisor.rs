@@ -678,7 +678,8 @@ impl Supervisor {
                     let i = a + k;
                     if let Ok(r) = r {
                         let mut emit = self.out.events(self.core.clock());
-                        self.core.observe(i, asked, r.position, r.velocity, &mut emit);
+                        self.core
+                            .observe(i, asked, r.position, r.velocity, &mut emit);
                     }
                     match *r {
                         Ok(r) if r.alert => {

@@ -14,12 +14,12 @@
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
+use super::event::{Fault, RtEvent};
 use super::link::{run_tick, ServoLink, ServoReading};
 use super::records;
 use super::supervisor::{Report, Supervisor};
 use crate::command::{Command, Timed};
 use crate::config::MAX_JOINTS;
-use super::event::{Fault, RtEvent};
 use crate::logger::record::RtRecord;
 use crate::loopstats::{JitterHistogram, LateWatch, RunReport};
 use crate::rt;

@@ -14,7 +14,7 @@ use dynamixel::sim::HornLoad;
 use thirdarm_log::ContactMsg;
 
 use super::pose::Pose;
-use super::SimClock;
+use super::{SimClock, SimTime};
 use crate::config::Config;
 
 /// Where the contacts go: the simulated instant (Unix ns) and what met what.
@@ -59,10 +59,11 @@ pub struct DrumHeads {
 
 impl DrumHeads {
     /// The heads of the config's notes struck by `joint`, or `None` when no note strikes with it.
-    /// Every contact goes to `sink` (the log's `/sim/contact`).
+    /// Every contact goes to `sink` (the log's `/sim/contact`), stamped on `time`.
     pub fn for_joint(
         cfg: &Config,
         joint: usize,
+        time: SimTime,
         pose: Arc<Pose>,
         sink: Option<ContactSink>,
     ) -> Option<Self> {
@@ -89,7 +90,7 @@ impl DrumHeads {
             heads,
             pose,
             sink,
-            clock: SimClock::default(),
+            clock: SimClock::new(time),
             last: None,
             touching: false,
         })
@@ -183,7 +184,8 @@ mod tests {
             let contacts = contacts.clone();
             Box::new(move |t, m| contacts.lock().unwrap().push((t, m)))
         };
-        let heads = DrumHeads::for_joint(&cfg, stick, pose.clone(), Some(sink)).unwrap();
+        let heads =
+            DrumHeads::for_joint(&cfg, stick, SimTime::Wall, pose.clone(), Some(sink)).unwrap();
         let mut bus = SimBus::new(&[SimServoConfig::mx64(4)], 4_000_000);
         assert!(bus.set_load(4, Box::new(Probed::new(pose, stick, Box::new(heads)))));
         bus.servo_mut(4)
