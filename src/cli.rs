@@ -38,6 +38,9 @@ enum Command {
     Report(cmd::report::Args),
     /// The user study: run a subject's session of a protocol; summarise the ratings.
     Study(cmd::study::Args),
+    /// Check the arm's physics on this machine now: shaped, fixed and unshaped moves at three
+    /// elbow poses and random timetagged notes, measured from the run's log.
+    Physics(cmd::physics::Args),
 }
 
 /// How a subcommand failed, which decides the exit code.
@@ -80,6 +83,7 @@ pub fn main() -> ExitCode {
         Command::Log(a) => cmd::log::run(a),
         Command::Report(a) => cmd::report::run(a),
         Command::Study(a) => cmd::study::run(a),
+        Command::Physics(a) => cmd::physics::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

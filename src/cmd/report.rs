@@ -143,9 +143,12 @@ fn text(file: &str, r: &Report) -> String {
     }
     let _ = writeln!(s, "\nnotes: {}", r.notes.len());
     for n in &r.notes {
+        let truth = n.contact_lateness_s().map_or(String::new(), |late| {
+            format!(" (the simulator's contact: {:.2} ms)", late * 1e3)
+        });
         let _ = writeln!(
             s,
-            "  note {:>3} due {:>8} s, struck {:>8.3} s: {} ms late",
+            "  note {:>3} due {:>8} s, struck {:>8.3} s: {} ms late{truth}",
             n.note,
             opt(n.due_s, 1.0, 3),
             n.strike_s,

@@ -8,11 +8,10 @@
 //! - `study summary LOG_OR_CSV...` ([`mod@summary`]) computes the study's statistics from those
 //!   answers with `thirdarm_study`.
 //!
-//! The pieces: [`daemon`] is the OSC link to the daemon, [`answers`] where the answers come
+//! The pieces: [`super::daemon_link`] is the OSC link to the daemon, [`answers`] where the answers come
 //! from (terminal, tablet), [`dir`] the study directory (enrolment, answers table).
 
 mod answers;
-mod daemon;
 mod dir;
 mod run;
 mod summary;

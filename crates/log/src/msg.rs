@@ -130,7 +130,8 @@ pub struct StatsMsg {
     /// Bus replies that did not arrive in time since start.
     pub timeouts: u64,
     /// Under `--sim`, replies that missed their deadline while the simulator's own thread was
-    /// stalled, since start: the simulator's scheduling, not a servo fault (not in `timeouts`).
+    /// stalled, or that it had sent and the host's tty layer held, since start: the machine's
+    /// scheduling, not a servo fault (not in `timeouts`).
     pub sim_stalls: u64,
     /// OSC messages rejected since start.
     pub osc_rejected: u64,

@@ -23,6 +23,24 @@ pub struct Note {
     pub strike_s: f64,
     /// How late the strike landed (s; negative = early), as the daemon measured it.
     pub lateness_s: f64,
+    /// When the stick really met the drum, in a simulated run (s since the start of the log):
+    /// the simulator's first contact from [`CONTACT_BEFORE_S`] before the daemon's estimate.
+    pub contact_s: Option<f64>,
+}
+
+/// How much earlier than the daemon's estimate of a contact the simulator's true contact is
+/// looked for (s): the estimate runs about a servo period late; a contact more than this early,
+/// or [`CONTACT_AFTER_S`] late, belongs to another strike.
+pub const CONTACT_BEFORE_S: f64 = 0.02;
+/// See [`CONTACT_BEFORE_S`].
+pub const CONTACT_AFTER_S: f64 = 0.05;
+
+impl Note {
+    /// How late the stick really met the drum (s), when both its due time and the
+    /// simulator's contact are known.
+    pub fn contact_lateness_s(&self) -> Option<f64> {
+        Some(self.contact_s? - self.due_s?)
+    }
 }
 
 /// A strike's time (s since the start of the log) and lateness (s) from its `note_played`
@@ -61,12 +79,21 @@ pub fn notes(run: &Run) -> Vec<Note> {
                 .iter_mut()
                 .find(|s| s.is_some_and(|s| s.0 == note))
                 .and_then(Option::take);
+            let due_s = matched.map(|m| m.2);
+            let estimate = due_s.map_or(strike_s, |d| d + lateness_s);
+            let contact_s = run
+                .contacts
+                .iter()
+                .map(|c| c.t)
+                .find(|&t| t >= estimate - CONTACT_BEFORE_S)
+                .filter(|&t| t <= estimate + CONTACT_AFTER_S);
             Note {
                 note,
                 velocity: matched.map(|m| m.1),
-                due_s: matched.map(|m| m.2),
+                due_s,
                 strike_s,
                 lateness_s,
+                contact_s,
             }
         })
         .collect()

@@ -7,8 +7,8 @@ use std::collections::{BTreeMap, HashMap};
 
 use mcap::records::Record;
 use thirdarm_log::{
-    linear, parse_joint_topic, CommandMsg, EventMsg, JointStream, LinkMsg, OscInMsg, StatsMsg,
-    CONFIG_TOPIC, EVENTS_TOPIC, OSC_IN_TOPIC, STATS_TOPIC,
+    linear, parse_joint_topic, CommandMsg, ContactMsg, EventMsg, JointStream, LinkMsg, OscInMsg,
+    StatsMsg, CONFIG_TOPIC, EVENTS_TOPIC, OSC_IN_TOPIC, SIM_CONTACT_TOPIC, STATS_TOPIC,
 };
 
 /// Why a log could not be read at all.
@@ -57,6 +57,9 @@ pub struct Run {
     pub stats: Vec<At<StatsMsg>>,
     /// `/osc/in`, in file order.
     pub osc_in: Vec<At<OscInMsg>>,
+    /// `/sim/contact` (a simulated run's true contacts of the sticks with the drums), in time
+    /// order.
+    pub contacts: Vec<At<ContactMsg>>,
     /// Messages whose payload did not decode as their topic's type.
     pub malformed: u64,
     /// Why reading stopped before the end of the file, if it did (a crashed run).
@@ -71,6 +74,7 @@ enum Decoded {
     Event(EventMsg),
     Stats(StatsMsg),
     OscIn(OscInMsg),
+    Contact(ContactMsg),
 }
 
 /// Which decoder a channel's messages go to.
@@ -82,6 +86,7 @@ enum Kind {
     Events,
     Stats,
     OscIn,
+    Contact,
     Ignored,
 }
 
@@ -92,6 +97,7 @@ impl Kind {
             EVENTS_TOPIC => Kind::Events,
             STATS_TOPIC => Kind::Stats,
             OSC_IN_TOPIC => Kind::OscIn,
+            SIM_CONTACT_TOPIC => Kind::Contact,
             _ => match parse_joint_topic(topic) {
                 Some((j, JointStream::Command)) => Kind::Command(j.into()),
                 Some((j, JointStream::Link)) => Kind::Link(j.into()),
@@ -111,6 +117,7 @@ impl Kind {
             Kind::Events => serde_json::from_slice(data).map(Decoded::Event),
             Kind::Stats => serde_json::from_slice(data).map(Decoded::Stats),
             Kind::OscIn => serde_json::from_slice(data).map(Decoded::OscIn),
+            Kind::Contact => serde_json::from_slice(data).map(Decoded::Contact),
             Kind::Ignored => return None,
         })
     }
@@ -155,8 +162,10 @@ pub fn read(bytes: &[u8]) -> Result<Run, ReadError> {
             Decoded::Event(msg) => run.events.push(At { t, msg }),
             Decoded::Stats(msg) => run.stats.push(At { t, msg }),
             Decoded::OscIn(msg) => run.osc_in.push(At { t, msg }),
+            Decoded::Contact(msg) => run.contacts.push(At { t, msg }),
         }
     }
+    run.contacts.sort_by(|a, b| a.t.total_cmp(&b.t));
     for j in run.joints.values_mut() {
         j.command.sort_by(|a, b| a.0.total_cmp(&b.0));
         j.link.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -137,27 +137,6 @@ fn send(
     Ok(())
 }
 
-/// The newest `.mcap` file in `dir`.
-fn newest_log(dir: &Path) -> Result<PathBuf, CmdError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| {
-        CmdError::Invalid(format!(
-            "{}: cannot read the log directory ({e}); pass the daemon's log.dir with --log-dir",
-            dir.display()
-        ))
-    })?;
-    entries
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .max_by_key(|p| p.metadata().and_then(|m| m.modified()).ok())
-        .ok_or_else(|| {
-            CmdError::Invalid(format!(
-                "{}: no .mcap log; is the daemon logging there (log.dir)?",
-                dir.display()
-            ))
-        })
-}
-
 /// Run the routine; the log it was recorded in.
 pub fn run(a: &CalibrateArgs) -> Result<PathBuf, CmdError> {
     if !(a.step.is_finite() && a.step != 0.0 && a.ring > 0.5 && !a.poses.is_empty()) {
@@ -218,7 +197,7 @@ pub fn run(a: &CalibrateArgs) -> Result<PathBuf, CmdError> {
         // The running daemon's log holds everything up to its last flush (log.flush_ms).
         None => wait(1.5),
     }
-    newest_log(&a.log_dir)
+    crate::cmd::daemon_link::newest_log(&a.log_dir)
 }
 
 impl CalibrateArgs {

@@ -12,7 +12,7 @@ use anyhow::{bail, Context};
 use rosc::{OscMessage, OscType};
 use thirdarm_study::protocol::Item;
 
-use super::daemon::{messages, send_to};
+use crate::cmd::daemon_link::{messages, send_to};
 
 /// How often the tablet is asked again for what is still missing (a tablet that joined late or
 /// lost a datagram catches up).

@@ -14,10 +14,10 @@ use thirdarm_study::protocol::{Calibration, Protocol, Shaping, Step};
 use thirdarm_study::table::{Kind, Progress, Row};
 
 use super::answers::{self, Answers, Tablet};
-use super::daemon::{Active, DaemonLink};
 use super::dir::StudyDir;
 use super::RunArgs;
 use crate::cli::{CmdError, CmdResult};
+use crate::cmd::daemon_link::{Active, DaemonLink};
 
 /// Run a session.
 pub fn run(args: RunArgs) -> CmdResult {
@@ -106,7 +106,12 @@ pub fn run(args: RunArgs) -> CmdResult {
     };
     let mut link = if args.sim {
         let any = SocketAddr::from(([127, 0, 0, 1], 0));
-        DaemonLink::start_sim(args.replies.unwrap_or(any), &dir.path().join("logs"))?
+        DaemonLink::start_sim(
+            args.replies.unwrap_or(any),
+            &dir.path().join("logs"),
+            None,
+            false,
+        )?
     } else {
         let default = SocketAddr::from(([127, 0, 0, 1], 7401));
         DaemonLink::connect(args.daemon, args.replies.unwrap_or(default))?

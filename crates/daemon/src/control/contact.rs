@@ -8,6 +8,11 @@
 //! extrapolated from the last reading *before* it, by its own measured velocity, and bounded by
 //! the two readings' times; without a usable velocity (none, or pointing away) it falls back to
 //! the straight line between the readings. Fixed-size storage: this runs in the control thread.
+//!
+//! Readings reach the core a little after they were taken (the bus's replies are collected at
+//! later ticks), so a strike whose stick lifts again is not judged at the lift: a reading dated
+//! before it may still show the contact. It is missed only once a reading dated at or after the
+//! lift has come without one.
 
 use super::schedule::LANDINGS;
 
@@ -64,11 +69,36 @@ pub struct Missed {
     pub reached: f64,
 }
 
+/// What the readings told of a strike.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// The stick met the head.
+    Met(Met),
+    /// The stick lifted without meeting it.
+    Missed(Missed),
+}
+
+/// The watch is full: too many strikes on their way at once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Full;
+
 #[derive(Debug, Clone, Copy)]
 struct Watch {
     awaited: Awaited,
     /// The farthest measured position towards the head since the strike started.
     reached: Option<f64>,
+    /// When the stick's command lifted again, core ns.
+    lifted_ns: Option<u64>,
+}
+
+impl Watch {
+    fn missed(&self) -> Missed {
+        Missed {
+            note: self.awaited.note,
+            contact: self.awaited.contact,
+            reached: self.reached.unwrap_or(f64::NAN),
+        }
+    }
 }
 
 /// The strikes waiting to meet their heads, and each joint's last reading.
@@ -89,29 +119,30 @@ impl Contacts {
     }
 
     /// Watch for `awaited`'s contact; it replaces a strike of the same joint still on its way
-    /// (that one was overridden by the new one, whose command now drives the stick). `false`
-    /// when too many are watched.
-    pub fn expect(&mut self, awaited: Awaited) -> bool {
+    /// (that one was overridden by the new one, whose command now drives the stick). A replaced
+    /// strike that had lifted with no reading since to tell its outcome counts as missed, and
+    /// is returned. [`Full`] when too many are watched.
+    pub fn expect(&mut self, awaited: Awaited) -> Result<Option<Missed>, Full> {
         let slot = self
             .watches
             .iter()
             .position(|w| w.is_some_and(|w| w.awaited.joint == awaited.joint))
-            .or_else(|| self.watches.iter().position(Option::is_none));
-        match slot {
-            Some(i) => {
-                self.watches[i] = Some(Watch {
-                    awaited,
-                    reached: None,
-                });
-                true
-            }
-            None => false,
-        }
+            .or_else(|| self.watches.iter().position(Option::is_none))
+            .ok_or(Full)?;
+        let replaced = self.watches[slot].replace(Watch {
+            awaited,
+            reached: None,
+            lifted_ns: None,
+        });
+        Ok(replaced
+            .filter(|w| w.lifted_ns.is_some())
+            .map(|w| w.missed()))
     }
 
-    /// A new reading of `joint`: the strike it completes, if the stick reached its head
-    /// between the joint's last reading and this one.
-    pub fn observe(&mut self, joint: u8, now: Sample) -> Option<Met> {
+    /// A new reading of `joint`: the outcome of the strike it completes, if the stick reached
+    /// its head between the joint's last reading and this one, or if it is the first reading
+    /// since the stick lifted without that.
+    pub fn observe(&mut self, joint: u8, now: Sample) -> Option<Outcome> {
         let prev = self.last.get_mut(usize::from(joint))?.replace(now);
         let i = self
             .watches
@@ -128,6 +159,11 @@ impl Contacts {
             }
         }));
         if along(now.position) < -ON_HEAD_RAD {
+            if w.lifted_ns.is_some_and(|l| now.t_ns >= l) {
+                let missed = w.missed();
+                self.watches[i] = None;
+                return Some(Outcome::Missed(missed));
+            }
             return None;
         }
         self.watches[i] = None;
@@ -137,25 +173,24 @@ impl Contacts {
             // the best bound there is.
             _ => now.t_ns,
         };
-        Some(Met {
+        Some(Outcome::Met(Met {
             note: a.note,
             t_ns,
             lateness_s: (t_ns as f64 - a.due_ns as f64) * 1e-9,
-        })
+        }))
     }
 
-    /// `joint`'s stick lifts again: its strike, if it never met the head.
-    pub fn lifted(&mut self, joint: u8) -> Option<Missed> {
-        let i = self
+    /// `joint`'s stick is commanded up again at core time `t_ns`: its strike is missed if the
+    /// first reading taken from then on comes without it having met the head.
+    pub fn lifted(&mut self, joint: u8, t_ns: u64) {
+        if let Some(w) = self
             .watches
-            .iter()
-            .position(|w| w.is_some_and(|w| w.awaited.joint == joint))?;
-        let w = self.watches[i].take()?;
-        Some(Missed {
-            note: w.awaited.note,
-            contact: w.awaited.contact,
-            reached: w.reached.unwrap_or(f64::NAN),
-        })
+            .iter_mut()
+            .flatten()
+            .find(|w| w.awaited.joint == joint)
+        {
+            w.lifted_ns.get_or_insert(t_ns);
+        }
     }
 
     /// Forget every strike (a stop, going home); the readings stay.
@@ -239,52 +274,93 @@ mod tests {
         }
     }
 
+    fn met(o: Option<Outcome>) -> Met {
+        match o {
+            Some(Outcome::Met(m)) => m,
+            other => panic!("not met: {other:?}"),
+        }
+    }
+
     #[test]
     fn a_strike_is_met_once_at_the_reading_that_reaches_the_head() {
         let mut c = Contacts::new(4);
-        assert!(c.expect(awaited(3, 104)));
+        assert_eq!(c.expect(awaited(3, 104)), Ok(None));
         assert_eq!(c.observe(3, sample(95.0, 0.41, 6.0)), None);
         assert_eq!(c.observe(3, sample(100.0, 0.47, 6.0)), None);
         // Another joint's readings do not touch it.
         assert_eq!(c.observe(0, sample(100.0, 0.9, 6.0)), None);
-        let met = c.observe(3, sample(105.0, 0.4995, 0.0)).unwrap();
+        let met = met(c.observe(3, sample(105.0, 0.4995, 0.0)));
         assert_eq!(met.note, 3);
         assert_eq!(met.t_ns, 105 * MS);
         assert!((met.lateness_s - 1e-3).abs() < 1e-12, "{met:?}");
         assert_eq!(c.observe(3, sample(110.0, 0.5, 0.0)), None, "once");
-        assert_eq!(c.lifted(3), None);
+        c.lifted(3, 120 * MS);
+        assert_eq!(
+            c.observe(3, sample(125.0, 0.2, 0.0)),
+            None,
+            "nothing to miss"
+        );
     }
 
     #[test]
     fn a_strike_that_never_reaches_the_head_is_missed_with_how_far_it_got() {
         let mut c = Contacts::new(4);
-        assert!(c.expect(awaited(3, 100)));
-        for (t, p) in [(90.0, 0.1), (95.0, 0.3), (100.0, 0.43), (105.0, 0.42)] {
+        assert_eq!(c.expect(awaited(3, 100)), Ok(None));
+        for (t, p) in [(90.0, 0.1), (95.0, 0.3), (100.0, 0.43)] {
             assert_eq!(c.observe(3, sample(t, p, 0.0)), None);
         }
-        let missed = c.lifted(3).unwrap();
+        // Lifted at 103 ms: the reading taken at 100 ms came before, and one taken later is
+        // what tells.
+        c.lifted(3, 103 * MS);
+        assert_eq!(c.observe(3, sample(102.0, 0.42, 0.0)), None);
+        let missed = c.observe(3, sample(105.0, 0.41, 0.0));
         assert_eq!(
-            (missed.note, missed.contact, missed.reached),
-            (3, 0.5, 0.43)
+            missed,
+            Some(Outcome::Missed(Missed {
+                note: 3,
+                contact: 0.5,
+                reached: 0.43
+            }))
         );
-        assert_eq!(c.lifted(3), None);
+        assert_eq!(c.observe(3, sample(110.0, 0.3, 0.0)), None, "once");
+    }
+
+    /// The readings come a little after they were taken: one taken just before the lift and
+    /// collected after it still plays the note.
+    #[test]
+    fn a_reading_taken_before_the_lift_and_seen_after_it_still_meets_the_head() {
+        let mut c = Contacts::new(4);
+        assert_eq!(c.expect(awaited(3, 100)), Ok(None));
+        assert_eq!(c.observe(3, sample(95.0, 0.45, 6.0)), None);
+        c.lifted(3, 101 * MS);
+        assert_eq!(met(c.observe(3, sample(100.0, 0.5, 0.0))).t_ns, 100 * MS);
     }
 
     #[test]
     fn a_new_strike_of_the_same_joint_replaces_the_old_and_capacity_is_bounded() {
         let mut c = Contacts::new(LANDINGS + 1);
-        assert!(c.expect(awaited(1, 100)));
-        assert!(c.expect(Awaited {
-            note: 7,
-            ..awaited(1, 200)
-        }));
+        assert_eq!(c.expect(awaited(1, 100)), Ok(None));
+        assert_eq!(
+            c.expect(Awaited {
+                note: 7,
+                ..awaited(1, 200)
+            }),
+            Ok(None),
+            "on its way, not lifted: overridden, not missed"
+        );
         c.observe(1, sample(150.0, 0.0, 0.0));
-        assert_eq!(c.observe(1, sample(155.0, 0.6, 0.0)).unwrap().note, 7);
+        assert_eq!(met(c.observe(1, sample(155.0, 0.6, 0.0))).note, 7);
+        // Lifted without a reading since: missed when the next strike replaces it.
+        assert_eq!(c.expect(awaited(1, 300)), Ok(None));
+        c.lifted(1, 310 * MS);
+        let missed = c.expect(awaited(1, 400)).unwrap().unwrap();
+        assert_eq!(missed.note, 3);
+        assert!(missed.reached.is_nan(), "no reading since it began");
         for j in 0..LANDINGS as u8 {
-            assert!(c.expect(awaited(j, 100)));
+            assert!(c.expect(awaited(j, 100)).is_ok());
         }
-        assert!(!c.expect(awaited(LANDINGS as u8, 100)));
+        assert_eq!(c.expect(awaited(LANDINGS as u8, 100)), Err(Full));
         c.clear();
-        assert!(c.expect(awaited(LANDINGS as u8, 100)));
+        assert!(c.expect(awaited(LANDINGS as u8, 100)).is_ok());
     }
 }

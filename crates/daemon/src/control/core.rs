@@ -25,7 +25,7 @@
 
 use shaper::{Impulses, Split, StreamingShaper};
 
-use super::contact::{Awaited, Contacts, Sample};
+use super::contact::{Awaited, Contacts, Full, Missed, Outcome, Sample};
 use super::event::{Fault, JointIx, RtEvent};
 use super::ramp::Ramp;
 use super::samples::SampleClock;
@@ -350,14 +350,16 @@ impl ControlCore {
             position,
             velocity,
         };
-        if let Some(met) = self.contacts.observe(joint as JointIx, sample) {
-            emit(
+        match self.contacts.observe(joint as JointIx, sample) {
+            Some(Outcome::Met(met)) => emit(
                 t_ns,
                 RtEvent::NotePlayed {
                     note: self.notes[usize::from(met.note)].note,
                     lateness_s: met.lateness_s,
                 },
-            );
+            ),
+            Some(Outcome::Missed(m)) => emit(t_ns, self.no_contact(joint as JointIx, m)),
+            None => {}
         }
     }
 
@@ -875,26 +877,40 @@ impl ControlCore {
                     contact: strike.contact,
                     direction: (strike.down - up).signum(),
                 };
-                if !(self.schedule.expect_landing(landing) && self.contacts.expect(awaited)) {
+                let watched = match self.contacts.expect(awaited) {
+                    Ok(replaced) => {
+                        if let Some(m) = replaced {
+                            emit(self.no_contact(joint, m));
+                        }
+                        true
+                    }
+                    Err(Full) => false,
+                };
+                if !(self.schedule.expect_landing(landing) && watched) {
                     emit(RtEvent::Fault {
                         joint: Some(joint),
                         fault: Fault::NoteQueueFull(self.notes[usize::from(note)].note),
                     });
                 }
             }
-            Action::StrikeUp { joint, up, .. } => {
-                if let Some(m) = self.contacts.lifted(joint) {
-                    emit(RtEvent::Fault {
-                        joint: Some(joint),
-                        fault: Fault::NoContact {
-                            note: self.notes[usize::from(m.note)].note,
-                            contact_mrad: mrad(m.contact),
-                            reached_mrad: mrad(m.reached),
-                        },
-                    });
-                }
+            Action::StrikeUp { joint, up, at_ns } => {
+                self.contacts.lifted(joint, at_ns);
                 self.move_to(joint as usize, up, None, emit);
             }
+        }
+    }
+}
+
+impl ControlCore {
+    /// The fault of a strike of `joint` that lifted without meeting its head.
+    fn no_contact(&self, joint: JointIx, m: Missed) -> RtEvent {
+        RtEvent::Fault {
+            joint: Some(joint),
+            fault: Fault::NoContact {
+                note: self.notes[usize::from(m.note)].note,
+                contact_mrad: mrad(m.contact),
+                reached_mrad: mrad(m.reached),
+            },
         }
     }
 }

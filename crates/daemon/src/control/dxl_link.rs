@@ -34,9 +34,8 @@ pub struct DxlLink<P: Port = Serial> {
     configured: Option<Timing>,
     data: [u8; STATE_LEN as usize * MAX_SERVOS],
     acks: [Result<Ack, ReplyError>; MAX_SERVOS],
-    /// The state read out: how many servos, and when it was sent (wall clock, for the stall
-    /// meter).
-    asked: Option<(usize, Instant)>,
+    /// The state read out: its servos, and when it was sent (wall clock, for the stall meter).
+    asked: Option<([u8; MAX_SERVOS], usize, Instant)>,
     /// Under `--sim`, the simulator's stalls: a deadline that ran out while it was stalled is
     /// [`LinkError::SimulatorStall`], not [`LinkError::Timeout`]. `None` on hardware, where
     /// every late reply is the servo's.
@@ -123,25 +122,29 @@ impl<P: Port> DxlLink<P> {
         bus.set_timing(timing);
     }
 
-    /// `error` of a transaction begun at `since`, a timeout excused when the simulator stalled
-    /// meanwhile.
-    fn classify(&self, since: Instant, error: LinkError) -> LinkError {
+    /// `error` of servo `id` in a transaction begun at `since`: a timeout is excused when the
+    /// simulator stalled meanwhile, or wrote the reply and the host did not receive it in time.
+    fn classify(&self, id: u8, since: Instant, error: LinkError) -> LinkError {
         match &self.sim_stalls {
-            Some(s) if error == LinkError::Timeout && s.stalled_since(since) => {
+            Some(s)
+                if error == LinkError::Timeout
+                    && (s.stalled_since(since) || s.answered_since(id, since)) =>
+            {
                 LinkError::SimulatorStall
             }
             _ => error,
         }
     }
 
-    /// Run one transaction, its timeout classified by [`Self::classify`].
+    /// Run one transaction with servo `id`, its timeout classified by [`Self::classify`].
     fn timed<T>(
         &mut self,
+        id: u8,
         f: impl FnOnce(&mut Self) -> Result<T, LinkError>,
     ) -> Result<T, LinkError> {
         self.timing_for(true);
         let since = Instant::now();
-        f(self).map_err(|e| self.classify(since, e))
+        f(self).map_err(|e| self.classify(id, since, e))
     }
 
     /// The open bus, or [`LinkError::Disconnected`] before it was opened.
@@ -165,13 +168,18 @@ impl<P: Port> DxlLink<P> {
             .map_err(|e| link_error(&e))
     }
 
-    /// The outcomes of the last state read, `n` servos asked at `since`, into `out`.
-    fn decode_states(&self, n: usize, since: Instant, out: &mut [Result<ServoReading, LinkError>]) {
+    /// The outcomes of the last state read, of servos `ids` asked at `since`, into `out`.
+    fn decode_states(
+        &self,
+        ids: &[u8],
+        since: Instant,
+        out: &mut [Result<ServoReading, LinkError>],
+    ) {
         let len = usize::from(STATE_LEN);
-        for (i, o) in out.iter_mut().enumerate().take(n) {
+        for (i, (o, &id)) in out.iter_mut().zip(ids).enumerate() {
             *o = match &self.acks[i] {
                 Ok(ack) => Ok(decode_state(&self.data[i * len..(i + 1) * len], ack.alert)),
-                Err(e) => Err(self.classify(since, reply_error(e))),
+                Err(e) => Err(self.classify(id, since, reply_error(e))),
             };
         }
     }
@@ -237,7 +245,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
             &mut self.acks[..n],
         )
         .map_err(|e| link_error(&e))?;
-        self.decode_states(n, since, out);
+        self.decode_states(ids, since, out);
         Ok(())
     }
 
@@ -248,7 +256,10 @@ impl<P: Port> ServoLink for DxlLink<P> {
         self.open_bus()?
             .start_sync_read(STATE_ADDRESS, STATE_LEN, ids)
             .map_err(|e| link_error(&e))?;
-        self.asked = Some((ids.len(), since));
+        let mut asked = [0; MAX_SERVOS];
+        let n = ids.len().min(MAX_SERVOS);
+        asked[..n].copy_from_slice(&ids[..n]);
+        self.asked = Some((asked, n, since));
         Ok(())
     }
 
@@ -256,7 +267,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
         &mut self,
         out: &mut [Result<ServoReading, LinkError>],
     ) -> Result<bool, LinkError> {
-        let Some((n, since)) = self.asked else {
+        let Some((ids, n, since)) = self.asked else {
             return Ok(true);
         };
         let len = usize::from(STATE_LEN);
@@ -266,7 +277,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
             .map_err(|e| link_error(&e))?;
         if over {
             self.asked = None;
-            self.decode_states(n, since, out);
+            self.decode_states(&ids[..n], since, out);
         }
         Ok(over)
     }
@@ -276,7 +287,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
     }
 
     fn model_number(&mut self, id: u8) -> Result<u16, LinkError> {
-        self.timed(|l| {
+        self.timed(id, |l| {
             let mut b = [0u8; 2];
             l.open_bus()?
                 .read_bytes(id, mx64::MODEL_NUMBER.address, &mut b)
@@ -286,7 +297,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
     }
 
     fn read_hardware_error(&mut self, id: u8) -> Result<u8, LinkError> {
-        self.timed(|l| {
+        self.timed(id, |l| {
             let mut b = [0u8; 1];
             l.open_bus()?
                 .read_bytes(id, mx64::HARDWARE_ERROR_STATUS.address, &mut b)
@@ -297,7 +308,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
 
     fn ensure_return_delay(&mut self, id: u8, us: u32) -> Result<bool, LinkError> {
         let want = (us / 2).min(254) as u8;
-        self.timed(|l| {
+        self.timed(id, |l| {
             let mut b = [0u8; 1];
             let bus = l.open_bus()?;
             bus.read_bytes(id, mx64::RETURN_DELAY_TIME.address, &mut b)
@@ -327,7 +338,7 @@ impl<P: Port> ServoLink for DxlLink<P> {
     fn position_limits(&mut self, id: u8) -> Result<(f64, f64), LinkError> {
         // Max (48) and Min (52) Position Limit are adjacent: one read.
         let mut b = [0u8; 8];
-        self.timed(|l| {
+        self.timed(id, |l| {
             l.open_bus()?
                 .read_bytes(id, mx64::MAX_POSITION_LIMIT.address, &mut b)
                 .map_err(|e| link_error(&e))

@@ -35,8 +35,9 @@ pub enum LinkError {
     Disconnected,
     /// No reply within the computed deadline.
     Timeout,
-    /// No reply within the deadline while the simulator's own thread was stalled (only under
-    /// `--sim`): the simulator's scheduling, not a servo's silence, so no fault.
+    /// No reply within the deadline, under `--sim` only, while the simulator's own thread was
+    /// stalled or after it had written the reply (the host's tty layer held it): the machine's
+    /// scheduling, not a servo's silence, so no fault (counted as `sim_stalls`).
     SimulatorStall,
     /// A reply was corrupt or carried a status error.
     BadReply,

@@ -13,6 +13,9 @@ use std::sync::{mpsc, Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// Where a status packet holds its servo's id: right after the header.
+const STATUS_ID_AT: usize = crate::packet::HEADER.len();
+
 /// A gap longer than this between bytes makes the servos drop a partial packet.
 const INTER_BYTE_TIMEOUT: Duration = Duration::from_micros(1500);
 
@@ -293,7 +296,11 @@ fn serve(
                             nap(arrived + r.delay, &mut stalled);
                             // A client that went away leaves nobody to read; the bytes are lost
                             // as on a wire.
-                            let _ = p.master.write_all(&r.bytes);
+                            if p.master.write_all(&r.bytes).is_ok() {
+                                if let Some(&id) = r.bytes.get(STATUS_ID_AT) {
+                                    stalls.answered(id, Instant::now());
+                                }
+                            }
                         }
                     }
                     Err(e)

@@ -7,6 +7,11 @@
 //! deadline then runs out through no fault of any servo. The serving thread announces, each
 //! time it goes to sleep or starts work, by when it expects to run again; waking later than that
 //! by more than [`STALL_THRESHOLD`] is a stall of its own, measured and remembered here.
+//!
+//! The host's own side can be late too: the replies cross the kernel's tty layer, whose receive
+//! work runs on a worker thread of ordinary priority that a busy machine may not run for
+//! milliseconds. So the meter also remembers when the serving thread wrote each servo's last
+//! reply: a reply written but not received in time was held by the host, not a silent servo.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -34,6 +39,8 @@ pub struct StallMeter {
     count: AtomicU64,
     /// Longest stall so far.
     longest_ns: AtomicU64,
+    /// Per servo id, when its last reply was written (ns since the origin, plus one; 0: never).
+    answered_ns: Box<[AtomicU64]>,
 }
 
 impl Default for StallMeter {
@@ -51,7 +58,20 @@ impl StallMeter {
             last_end_ns: AtomicU64::new(0),
             count: AtomicU64::new(0),
             longest_ns: AtomicU64::new(0),
+            answered_ns: (0..=u8::MAX).map(|_| AtomicU64::new(0)).collect(),
         }
+    }
+
+    /// The serving thread wrote a reply of servo `id` at `at`.
+    pub(crate) fn answered(&self, id: u8, at: Instant) {
+        self.answered_ns[usize::from(id)].store(self.ns(at) + 1, Ordering::Release);
+    }
+
+    /// Whether the serving thread wrote a reply of servo `id` at or after `since`: a host that
+    /// did not receive it by its deadline was late itself, the servo was not silent.
+    pub fn answered_since(&self, id: u8, since: Instant) -> bool {
+        let at = self.answered_ns[usize::from(id)].load(Ordering::Acquire);
+        at > 0 && at > self.ns(since)
     }
 
     fn ns(&self, t: Instant) -> u64 {
@@ -139,6 +159,18 @@ mod tests {
         assert!(m.stalled_between(t0 + 8 * MS, t0 + 9 * MS));
         // ... one begun after it does not.
         assert!(!m.stalled_between(t0 + 8 * MS + MS / 10, t0 + 9 * MS));
+    }
+
+    #[test]
+    fn a_reply_written_after_a_request_was_sent_is_the_hosts_lateness() {
+        let t0 = Instant::now();
+        let m = StallMeter::new(t0);
+        assert!(!m.answered_since(3, t0), "never answered");
+        m.answered(3, t0 + 2 * MS);
+        assert!(m.answered_since(3, t0 + MS));
+        assert!(m.answered_since(3, t0 + 2 * MS));
+        assert!(!m.answered_since(3, t0 + 3 * MS), "an older reply");
+        assert!(!m.answered_since(4, t0), "another servo");
     }
 
     #[test]

@@ -1,6 +1,6 @@
-//! The study runner's OSC link to the daemon: commands out to its `osc.listen`, its replies in
-//! on the runner's port (the daemon's `osc.reply`), and, under `--sim`, the daemon itself as a
-//! child process.
+//! The OSC link of a command that drives the daemon (the study runner, the physics check):
+//! commands out to its `osc.listen`, its replies in on the command's port (the daemon's
+//! `osc.reply`), and, under `--sim`, the daemon itself as a child process.
 //!
 //! Conditions are switched with the daemon's own messages (`/arm/{joint}/shaper`,
 //! `/arm/{joint}/shaper/enable`) and a switch counts only once the daemon's
@@ -18,6 +18,8 @@ use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+
+use crate::cli::CmdError;
 use rosc::{OscMessage, OscPacket, OscType};
 
 /// How long the daemon has to confirm a condition switch.
@@ -81,14 +83,26 @@ impl DaemonLink {
         Self::with_socket(osc, listen, None)
     }
 
-    /// Start `thirdarm run --sim` with its log in `logs` and its replies to `replies`, and link
-    /// to it.
-    pub fn start_sim(replies: SocketAddr, logs: &Path) -> anyhow::Result<DaemonLink> {
+    /// Start `thirdarm run --sim` (on `config`, default the built-in arm; asking for real time
+    /// when `realtime`) with its log in `logs` and its replies to `replies`, and link to it.
+    pub fn start_sim(
+        replies: SocketAddr,
+        logs: &Path,
+        config: Option<&Path>,
+        realtime: bool,
+    ) -> anyhow::Result<DaemonLink> {
         let listen = UdpSocket::bind(replies)
             .with_context(|| format!("receiving the daemon's replies on {replies}"))?;
         let reply_to = listen.local_addr()?;
         let mut cmd = Command::new(std::env::current_exe()?);
-        cmd.args(["run", "--sim", "--no-realtime", "--listen", "127.0.0.1:0"])
+        cmd.args(["run", "--sim", "--listen", "127.0.0.1:0"]);
+        if !realtime {
+            cmd.arg("--no-realtime");
+        }
+        if let Some(c) = config {
+            cmd.arg("--config").arg(c);
+        }
+        cmd.env("NO_COLOR", "1")
             .arg("--reply")
             .arg(reply_to.to_string())
             .arg("--log-dir")
@@ -169,6 +183,15 @@ impl DaemonLink {
     /// Send one message to the daemon.
     pub fn send(&self, addr: &str, args: Vec<OscType>) -> anyhow::Result<()> {
         send_to(&self.socket, self.osc, addr, args).context("sending to the daemon")
+    }
+
+    /// Send one packet (a timetagged bundle, say) to the daemon.
+    pub fn send_packet(&self, packet: &OscPacket) -> anyhow::Result<()> {
+        let bytes = rosc::encoder::encode(packet).map_err(|e| anyhow::anyhow!("encoding: {e}"))?;
+        self.socket
+            .send_to(&bytes, self.osc)
+            .with_context(|| format!("sending to the daemon at {}", self.osc))?;
+        Ok(())
     }
 
     /// Wait until the daemon drives the servos: its position telemetry arrives.
@@ -340,6 +363,27 @@ fn receive(socket: &UdpSocket, tx: &mpsc::Sender<Reply>, ready: &AtomicBool) {
             }
         }
     }
+}
+
+/// The newest `.mcap` file in `dir`.
+pub fn newest_log(dir: &Path) -> Result<PathBuf, CmdError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| {
+        CmdError::Invalid(format!(
+            "{}: cannot read the log directory ({e}); pass the daemon's log.dir with --log-dir",
+            dir.display()
+        ))
+    })?;
+    entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .max_by_key(|p| p.metadata().and_then(|m| m.modified()).ok())
+        .ok_or_else(|| {
+            CmdError::Invalid(format!(
+                "{}: no .mcap log; is the daemon logging there (log.dir)?",
+                dir.display()
+            ))
+        })
 }
 
 /// Send one OSC message from `socket` to `to`.
