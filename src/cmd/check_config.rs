@@ -42,8 +42,16 @@ fn summary(origin: &str, cfg: &Config) -> String {
     let mut s = format!("{origin}: ok\n");
     let _ = writeln!(
         s,
-        "bus: {port} at {} baud; {:.0} us of the {:.0} us tick used on average (limit {:.0} us)",
-        cfg.bus.baud, b.mean_us, b.tick_us, b.allowed_us
+        "bus: {port} at {} baud; {:.0} us of the {:.0} us tick used on average (limit {:.0} us); \
+         the state read in {} group{}, each seen {:.0} us after its request ({:.0} us apart)",
+        cfg.bus.baud,
+        b.mean_us,
+        b.tick_us,
+        b.allowed_us,
+        b.read_groups,
+        if b.read_groups == 1 { "" } else { "s" },
+        b.round_trip_us,
+        b.read_interval_us
     );
     let _ = writeln!(
         s,

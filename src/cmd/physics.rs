@@ -37,8 +37,15 @@ use crate::cmd::daemon_link::DaemonLink;
   thirdarm physics --daemon 127.0.0.1:7400 --replies 127.0.0.1:7401 --config arm.toml --log-dir /var/lib/thirdarm")]
 pub struct Args {
     /// Start `thirdarm run --sim` for the check (the simulated arm reports its true contacts).
-    #[arg(long, conflicts_with = "daemon", required_unless_present = "daemon")]
+    #[arg(
+        long,
+        conflicts_with_all = ["daemon", "log"],
+        required_unless_present_any = ["daemon", "log"]
+    )]
     sim: bool,
+    /// Print the check of an earlier run from its log instead of driving a daemon.
+    #[arg(long, value_name = "FILE", conflicts_with = "daemon")]
+    log: Option<PathBuf>,
     /// Drive the running daemon at this OSC address (its osc.listen) instead.
     #[arg(long, value_name = "ADDR")]
     daemon: Option<SocketAddr>,
@@ -91,7 +98,7 @@ pub struct Measured {
     /// The design in effect (`zvd 11.17/0.105`, `off`).
     pub design: String,
     /// The link's residual vibration, RMS about its level over the window after the shaped
-    /// command's end (rad).
+    /// command's end (rad): the larger of the moves out and back.
     pub residual_rms: f64,
     /// `residual_rms` as a percentage of the unshaped move's at the same pose.
     pub residual_pct_of_unshaped: f64,
@@ -179,31 +186,9 @@ pub fn run(args: Args) -> CmdResult {
             "the configuration has no [[note]]: give --notes 0, or a config with a note map".into(),
         ));
     }
-    let mut link = if args.sim {
-        let any = SocketAddr::from(([127, 0, 0, 1], 0));
-        DaemonLink::start_sim(
-            any,
-            &args.log_dir,
-            args.config.as_deref(),
-            !args.no_realtime,
-        )?
-    } else {
-        let daemon = args.daemon.expect("clap requires --sim or --daemon");
-        DaemonLink::connect(daemon, args.replies)?
-    };
-    link.wait_ready()?;
-    drive(&link, &args, fixed, &notes)?;
-    let log = match link.sim_log().map(PathBuf::from) {
-        Some(log) => {
-            link.stop()?;
-            log
-        }
-        None => {
-            // The running daemon's log holds everything up to its last flush.
-            let flush = Duration::from_millis(u64::from(cfg.log.flush_ms));
-            std::thread::sleep(flush + Duration::from_millis(500));
-            crate::cmd::daemon_link::newest_log(&args.log_dir)?
-        }
+    let log = match &args.log {
+        Some(log) => log.clone(),
+        None => drive_daemon(&args, &cfg, fixed, &notes)?,
     };
     let bytes = std::fs::read(&log)
         .map_err(|e| CmdError::Failed(anyhow::anyhow!("cannot read {}: {e}", log.display())))?;
@@ -218,6 +203,41 @@ pub fn run(args: Args) -> CmdResult {
         print!("{}", text(&p));
     }
     Ok(())
+}
+
+/// Start or reach the daemon, drive it through the check, and return its log.
+fn drive_daemon(
+    args: &Args,
+    cfg: &Config,
+    fixed: (ShaperType, f32, f32),
+    notes: &[i64],
+) -> Result<PathBuf, CmdError> {
+    let mut link = if args.sim {
+        let any = SocketAddr::from(([127, 0, 0, 1], 0));
+        DaemonLink::start_sim(
+            any,
+            &args.log_dir,
+            args.config.as_deref(),
+            !args.no_realtime,
+        )?
+    } else {
+        let daemon = args.daemon.expect("clap requires --sim or --daemon");
+        DaemonLink::connect(daemon, args.replies)?
+    };
+    link.wait_ready()?;
+    drive(&link, args, fixed, notes)?;
+    match link.sim_log().map(PathBuf::from) {
+        Some(log) => {
+            link.stop()?;
+            Ok(log)
+        }
+        None => {
+            // The running daemon's log holds everything up to its last flush.
+            let flush = Duration::from_millis(u64::from(cfg.log.flush_ms));
+            std::thread::sleep(flush + Duration::from_millis(500));
+            crate::cmd::daemon_link::newest_log(&args.log_dir)
+        }
+    }
 }
 
 /// `TYPE,WN,ZETA` of `--fixed`.
@@ -352,16 +372,25 @@ fn design(m: &Move) -> (String, f64) {
 
 /// The figures of the check from the run's report.
 fn physics(log: PathBuf, r: &Report, args: &Args) -> Result<Physics, CmdError> {
-    let out = |way: &str, q: f64| -> Result<&Move, CmdError> {
+    // The shoulder's moves out and back of one pose and way of shaping (the angles crossed OSC
+    // as f32).
+    let moves = |way: &str, q: f64| -> Result<[&Move; 2], CmdError> {
         let c = label(q, way);
-        r.moves
-            .iter()
-            .find(|m| {
-                m.joint == "shoulder" && m.condition.as_deref() == Some(&c) && m.to == args.out
-            })
-            .ok_or_else(|| {
-                CmdError::Failed(anyhow::anyhow!("the log has no shoulder move of '{c}'"))
-            })
+        let find = |to: f64| {
+            r.moves
+                .iter()
+                .find(|m| {
+                    m.joint == "shoulder"
+                        && m.condition.as_deref() == Some(&c)
+                        && (m.to - to).abs() < 1e-6
+                })
+                .ok_or_else(|| {
+                    CmdError::Failed(anyhow::anyhow!(
+                        "the log has no shoulder move to {to} rad of '{c}'"
+                    ))
+                })
+        };
+        Ok([find(f64::from(args.out as f32))?, find(0.0)?])
     };
     let rms = |m: &Move| -> Result<f64, CmdError> {
         m.residual.as_ref().map(|x| x.rms).ok_or_else(|| {
@@ -373,11 +402,16 @@ fn physics(log: PathBuf, r: &Report, args: &Args) -> Result<Physics, CmdError> {
     };
     let mut poses = Vec::new();
     for &q in &args.poses {
-        let unshaped = rms(out("unshaped", q)?)?;
+        // Of the two moves, the worse.
+        let worst = |way: &str| -> Result<(&Move, f64), CmdError> {
+            let [a, b] = moves(way, q)?;
+            let (ra, rb) = (rms(a)?, rms(b)?);
+            Ok(if ra >= rb { (a, ra) } else { (b, rb) })
+        };
+        let (_, unshaped) = worst("unshaped")?;
         let measured = |way: &str| -> Result<Measured, CmdError> {
-            let m = out(way, q)?;
+            let (m, residual_rms) = worst(way)?;
             let (design, design_s) = design(m);
-            let residual_rms = rms(m)?;
             Ok(Measured {
                 design,
                 residual_rms,
@@ -433,8 +467,8 @@ fn text(p: &Physics) -> String {
     let _ = writeln!(s, "physics of {}", p.log.display());
     let _ = writeln!(
         s,
-        "\nthe shoulder's move out: the link's residual RMS after it (% of the unshaped move's) \
-         and its time penalty (the design's duration)"
+        "\nthe shoulder's moves out and back: the link's residual RMS after the worse of them (% of \
+         the unshaped move's), its time penalty (the design's duration) and the design"
     );
     let _ = writeln!(
         s,

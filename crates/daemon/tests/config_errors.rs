@@ -322,12 +322,27 @@ fn a_bus_that_cannot_carry_the_rates_is_refused_with_the_fix() {
         "arm.toml",
     )
     .unwrap();
-    // The factory return delay (500 us) with reads at 200 Hz does not fit either.
+    // The factory return delay (500 us) with reads at 500 Hz does not fit either (an adapter
+    // without latency, so that the wire alone decides).
     refused(
-        &edit("return_delay_us = 0", "return_delay_us = 500"),
-        7,
+        &edit(
+            "return_delay_us = 0",
+            "return_delay_us = 500\nusb_allowance_us = 0",
+        )
+        .replacen("state_hz = 200", "state_hz = 500", 1),
+        8,
         12,
         &["return_delay_us = 0"],
+    );
+    // A 16 ms latency timer cannot deliver 200 Hz of readings: the round trip is refused.
+    refused(
+        &edit(
+            "return_delay_us = 0",
+            "return_delay_us = 0\nusb_allowance_us = 17000",
+        ),
+        8,
+        12,
+        &["state reads cannot keep up", "lower loop.state_hz to"],
     );
     // At 57600 baud even the writes do not fit: point at the baud.
     refused(

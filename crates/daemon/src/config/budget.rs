@@ -1,13 +1,20 @@
 //! Bus-time budget: whether the configured baud rate, servo count and loop rates fit the control
 //! tick, and how the control loop splits the state read so that each part fits one.
 //!
-//! Model, per control tick: one sync write of the goal positions and, every `rate_hz / state_hz`
-//! ticks, one sync read of the state block ([`STATE_ADDRESS`], [`STATE_BYTES`]): the request,
-//! then per servo its return delay, the firmware turnaround and its status packet, plus the
-//! USB-serial adapter's round-trip allowance. Packet lengths and wire times come from
-//! [`dynamixel::timing`]. The read is spread over the ticks between two reads, so the mean bus
-//! time per tick is `write + read * state_hz / rate_hz`; it must stay within [`BUDGET_FRACTION`]
-//! of the tick so that jitter and retries have room.
+//! Model, per control tick: one sync write of the goal positions and, `state_hz` times a second,
+//! one sync read of the state block ([`STATE_ADDRESS`], [`STATE_BYTES`]): the request, then per
+//! servo its return delay, the firmware turnaround and its status packet. Packet lengths and wire
+//! times come from [`dynamixel::timing`]. The read is split-phase: its request goes out after a
+//! tick's goal write and its replies are taken at later ticks, so no tick waits for them, and the
+//! next write waits only until they have left the wire. Two things must hold:
+//!
+//! - **The wire:** the mean bus time per tick, `write + read * state_hz / rate_hz`, stays within
+//!   [`BUDGET_FRACTION`] of the tick, so that jitter and retries have room; a read too long to
+//!   sit beside a tick's write is split into groups that each do ([`state_read_groups`]).
+//! - **The round trip:** the USB-serial adapter delays when the host sees the replies (its
+//!   latency timer, `bus.usb_allowance_us`), not the tick: but a group's read, its bus time plus
+//!   that allowance, must be over before the next group's is due, or the readings fall behind
+//!   `state_hz`.
 
 use std::time::Duration;
 
@@ -34,7 +41,7 @@ pub fn goal_write_time(baud: u32, servos: usize) -> Duration {
 }
 
 /// Bus time of one sync read of `servos` state blocks. Without the USB allowance: that only
-/// delays the host, and only a missing reply makes the transport wait all of it.
+/// delays when the host sees the replies, the wire is free meanwhile.
 pub fn state_read_time(baud: u32, servos: usize, t: &Timing) -> Duration {
     let reply = timing::status_len(usize::from(STATE_BYTES));
     t.bus_time(baud, timing::sync_read_len(servos), servos, servos * reply)
@@ -76,7 +83,7 @@ pub struct BusLoad {
 pub struct BusBudget {
     /// Sync write of the goal positions, every tick (us).
     pub write_us: f64,
-    /// One whole sync read transaction: instruction, every reply, USB allowance (us).
+    /// The whole state read's bus time: instruction and every reply, all groups (us).
     pub read_us: f64,
     /// Mean bus time per tick (us).
     pub mean_us: f64,
@@ -84,12 +91,19 @@ pub struct BusBudget {
     pub tick_us: f64,
     /// The most the bus may be busy per tick on average: `BUDGET_FRACTION * tick_us` (us).
     pub allowed_us: f64,
+    /// Groups the state read is split into, read one after the other.
+    pub read_groups: usize,
+    /// One group's read from its request to the last reply the host sees: its bus time plus
+    /// the USB allowance (us).
+    pub round_trip_us: f64,
+    /// Time between two groups' reads: the state period over the groups (us).
+    pub read_interval_us: f64,
 }
 
 impl BusBudget {
-    /// Whether the load fits.
+    /// Whether the load fits: the wire on average, and each read's round trip before the next.
     pub fn fits(&self) -> bool {
-        self.mean_us <= self.allowed_us
+        self.mean_us <= self.allowed_us && self.round_trip_us <= self.read_interval_us
     }
 }
 
@@ -108,16 +122,28 @@ impl BusLoad {
     pub fn budget(&self) -> BusBudget {
         let (n, t) = (self.servos as usize, self.timing());
         let write_us = micros(goal_write_time(self.baud, n));
-        // The config check is conservative: every read may wait the whole USB allowance.
-        let read_us = micros(state_read_time(self.baud, n, &t) + t.usb_allowance);
+        let groups = self.read_groups();
+        let per = n.div_ceil(groups);
+        // Every group but perhaps the last has `per` servos; the whole read's bus time.
+        let read_us: f64 = (0..groups)
+            .map(|g| micros(state_read_time(self.baud, per.min(n - g * per), &t)))
+            .sum();
         let mean_us = write_us + read_us * f64::from(self.state_hz) / f64::from(self.rate_hz);
         let tick_us = 1e6 / f64::from(self.rate_hz);
+        let state_us = if self.state_hz == 0 {
+            f64::INFINITY
+        } else {
+            1e6 / f64::from(self.state_hz)
+        };
         BusBudget {
             write_us,
             read_us,
             mean_us,
             tick_us,
             allowed_us: BUDGET_FRACTION * tick_us,
+            read_groups: groups,
+            round_trip_us: micros(state_read_time(self.baud, per, &t) + t.usb_allowance),
+            read_interval_us: state_us / groups as f64,
         }
     }
 
@@ -187,20 +213,35 @@ impl BusLoad {
         } else {
             fixes.join(", or ")
         };
+        let plural = if self.servos == 1 { "" } else { "s" };
+        if b.mean_us > b.allowed_us {
+            return Some(format!(
+                "the bus cannot carry this load: with {n} servo{plural} at {baud} baud it is busy {mean:.0} us of \
+                 each {tick:.0} us tick on average (sync write {w:.0} us every tick + sync read {r:.0} us at {s} Hz), over the \
+                 {pct:.0} % budget of {allowed:.0} us; {fixes}",
+                n = self.servos,
+                baud = self.baud,
+                mean = b.mean_us,
+                tick = b.tick_us,
+                w = b.write_us,
+                r = b.read_us,
+                s = self.state_hz,
+                pct = BUDGET_FRACTION * 100.0,
+                allowed = b.allowed_us,
+            ));
+        }
         Some(format!(
-            "the bus cannot carry this load: with {n} servo{plural} at {baud} baud it is busy {mean:.0} us of \
-             each {tick:.0} us tick on average (sync write {w:.0} us every tick + sync read {r:.0} us at {s} Hz), over the \
-             {pct:.0} % budget of {allowed:.0} us; {fixes}",
+            "the state reads cannot keep up: with {n} servo{plural} at {baud} baud each read ({g} \
+             per cycle) takes {rt:.0} us from its request to its last reply seen (its bus time + \
+             bus.usb_allowance_us = {allowance} us), longer than the {iv:.0} us between two reads at \
+             loop.state_hz = {s}; {fixes}",
             n = self.servos,
-            plural = if self.servos == 1 { "" } else { "s" },
             baud = self.baud,
-            mean = b.mean_us,
-            tick = b.tick_us,
-            w = b.write_us,
-            r = b.read_us,
+            g = b.read_groups,
+            rt = b.round_trip_us,
+            allowance = self.usb_allowance_us,
+            iv = b.read_interval_us,
             s = self.state_hz,
-            pct = BUDGET_FRACTION * 100.0,
-            allowed = b.allowed_us,
         ))
     }
 }
@@ -236,9 +277,53 @@ mod tests {
         // docs/reference.md, *Timing on the wire*: sync write 34 B = 340 us at 1 Mbps, 85 us at 4 Mbps.
         let b = four_servos(1_000_000).budget();
         assert!((b.write_us - 340.0).abs() < 1e-9);
-        assert!((four_servos(4_000_000).budget().write_us - 85.0).abs() < 1e-9);
-        // Read: 18 B out + 4 x (50 us + 32 B) = 180 + 200 + 1280 us.
-        assert!((b.read_us - (180.0 + 200.0 + 1280.0)).abs() < 1e-9);
+        let fast = four_servos(4_000_000).budget();
+        assert!((fast.write_us - 85.0).abs() < 1e-9);
+        // Read at 4 Mbps, one group: 18 B out + 4 x (50 us + 32 B) = 45 + 200 + 320 us.
+        assert_eq!(fast.read_groups, 1);
+        assert!((fast.read_us - (45.0 + 200.0 + 320.0)).abs() < 1e-9);
+        // At 1 Mbps one servo a group (see below): 4 x (15 B out + 50 us + 32 B).
+        assert_eq!(b.read_groups, 4);
+        assert!((b.read_us - 4.0 * (150.0 + 50.0 + 320.0)).abs() < 1e-9);
+    }
+
+    /// The worked example of docs/design.md: 2 Mbps, 4 servos, state 200 Hz, a U2D2's 1 ms
+    /// allowance. The allowance delays when a reading is seen, not the tick: the wire is busy
+    /// 356 us a tick on average, and each group's round trip (1.5 ms) is over well before the
+    /// next group's read, 2.5 ms later.
+    #[test]
+    fn the_adapters_allowance_counts_in_the_round_trip_not_on_the_wire() {
+        let load = BusLoad {
+            baud: 2_000_000,
+            servos: 4,
+            rate_hz: 1000,
+            state_hz: 200,
+            return_delay_us: 0,
+            usb_allowance_us: 1000,
+        };
+        let b = load.budget();
+        assert_eq!(b.read_groups, 2);
+        assert!((b.write_us - 170.0).abs() < 1e-9, "{b:?}");
+        // Two reads of two servos: 2 x (16 B out + 2 x (50 us + 32 B)) at 5 us a byte.
+        assert!(
+            (b.read_us - 2.0 * (80.0 + 100.0 + 320.0)).abs() < 1e-9,
+            "{b:?}"
+        );
+        assert!((b.mean_us - (170.0 + 1000.0 * 0.2)).abs() < 1e-9, "{b:?}");
+        assert!((b.round_trip_us - 1500.0).abs() < 1e-9, "{b:?}");
+        assert!((b.read_interval_us - 2500.0).abs() < 1e-9, "{b:?}");
+        assert!(b.fits());
+        // A 16 ms latency timer (the FTDI default) cannot keep 200 Hz: the advice says so.
+        let slow = BusLoad {
+            usb_allowance_us: 17_000,
+            ..load
+        };
+        assert!(!slow.budget().fits());
+        let advice = slow.advice().unwrap();
+        assert!(
+            advice.contains("cannot keep up") && advice.contains("lower loop.state_hz to"),
+            "{advice}"
+        );
     }
 
     #[test]

@@ -123,13 +123,11 @@ impl<P: Port> DxlLink<P> {
     }
 
     /// `error` of servo `id` in a transaction begun at `since`: a timeout is excused when the
-    /// simulator stalled meanwhile, or wrote the reply and the host did not receive it in time.
+    /// simulator stalled meanwhile, never received the request, or wrote the reply and the host
+    /// did not receive it in time ([`StallMeter::excuses`]).
     fn classify(&self, id: u8, since: Instant, error: LinkError) -> LinkError {
         match &self.sim_stalls {
-            Some(s)
-                if error == LinkError::Timeout
-                    && (s.stalled_since(since) || s.answered_since(id, since)) =>
-            {
+            Some(s) if error == LinkError::Timeout && s.excuses(id, since) => {
                 LinkError::SimulatorStall
             }
             _ => error,

@@ -72,7 +72,8 @@ pub struct PtySim;
 
 impl PtySim {
     /// Serve `servos` at `baud` on a new pty symlinked at `link` (replacing a stale symlink),
-    /// with `loads` on the horns of the given IDs. Returns once the path can be opened.
+    /// with `loads` on the horns of the given IDs. Returns once the path can be opened and the
+    /// serving thread is answering, so that a host that connects at once finds the servos there.
     pub fn spawn(
         link: impl AsRef<Path>,
         servos: Vec<SimServoConfig>,
@@ -95,12 +96,17 @@ impl PtySim {
         let stalls = Arc::new(StallMeter::default());
         let thread_bus = Arc::clone(&bus);
         let thread_link = link.clone();
+        let (ready, serving) = mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("dxl-pty-sim".into())
             .spawn({
                 let stalls = Arc::clone(&stalls);
-                move || serve(Some(pty), &thread_link, &thread_bus, &rx, &stalls)
+                move || serve(Some(pty), &thread_link, &thread_bus, &rx, &stalls, ready)
             })?;
+        // The thread says so as it starts serving; a thread that ended first failed.
+        serving
+            .recv_timeout(Duration::from_secs(5))
+            .map_err(|_| io::Error::other("the simulator's thread did not start serving"))?;
         Ok(PtySimHandle {
             link,
             bus,
@@ -221,6 +227,7 @@ fn serve(
     bus: &Mutex<SimBus>,
     commands: &mpsc::Receiver<Command>,
     stalls: &StallMeter,
+    ready: mpsc::Sender<()>,
 ) {
     let poll_period = Duration::from_millis(u64::from(POLL_PERIOD_MS));
     let mut last_advance = Instant::now();
@@ -234,6 +241,7 @@ fn serve(
     let mut buf = [0u8; 512];
     let mut replies = Vec::new();
     stalls.expect_by(last_advance + WORK_BUDGET);
+    let _ = ready.send(());
     // Sleep until `until`, measuring how late the thread wakes; then it works again.
     let nap = |until: Instant, stalled: &mut bool| {
         *stalled |= stalls.ran_at(Instant::now());
@@ -281,6 +289,7 @@ fn serve(
                 match p.master.read(&mut buf) {
                     Ok(n) => {
                         let arrived = Instant::now();
+                        stalls.received(arrived);
                         replies.clear();
                         {
                             let mut b = lock(bus);

@@ -10,8 +10,9 @@
 //!
 //! The host's own side can be late too: the replies cross the kernel's tty layer, whose receive
 //! work runs on a worker thread of ordinary priority that a busy machine may not run for
-//! milliseconds. So the meter also remembers when the serving thread wrote each servo's last
-//! reply: a reply written but not received in time was held by the host, not a silent servo.
+//! milliseconds, in either direction. So the meter also remembers when the serving thread last
+//! received the host's bytes and wrote each servo's last reply: a request not received, or a
+//! reply written but not received in time, was held by the host, not a silent servo.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -41,6 +42,8 @@ pub struct StallMeter {
     longest_ns: AtomicU64,
     /// Per servo id, when its last reply was written (ns since the origin, plus one; 0: never).
     answered_ns: Box<[AtomicU64]>,
+    /// When the host's bytes last arrived (ns since the origin, plus one; 0: never).
+    received_ns: AtomicU64,
 }
 
 impl Default for StallMeter {
@@ -59,7 +62,27 @@ impl StallMeter {
             count: AtomicU64::new(0),
             longest_ns: AtomicU64::new(0),
             answered_ns: (0..=u8::MAX).map(|_| AtomicU64::new(0)).collect(),
+            received_ns: AtomicU64::new(0),
         }
+    }
+
+    /// The serving thread received bytes from the host at `at`.
+    pub(crate) fn received(&self, at: Instant) {
+        self.received_ns.store(self.ns(at) + 1, Ordering::Release);
+    }
+
+    /// Whether the serving thread received any bytes from the host at or after `since`: a
+    /// request sent then and never received was held by the host.
+    pub fn received_since(&self, since: Instant) -> bool {
+        let at = self.received_ns.load(Ordering::Acquire);
+        at > 0 && at > self.ns(since)
+    }
+
+    /// Whether a reply of servo `id` to a request sent at `since` that did not come by the
+    /// deadline is the machine's lateness rather than the servo's silence: the serving thread
+    /// stalled, never received the request, or wrote the reply.
+    pub fn excuses(&self, id: u8, since: Instant) -> bool {
+        self.stalled_since(since) || !self.received_since(since) || self.answered_since(id, since)
     }
 
     /// The serving thread wrote a reply of servo `id` at `at`.
@@ -162,15 +185,21 @@ mod tests {
     }
 
     #[test]
-    fn a_reply_written_after_a_request_was_sent_is_the_hosts_lateness() {
+    fn a_request_not_received_or_a_reply_written_is_the_hosts_lateness() {
         let t0 = Instant::now();
         let m = StallMeter::new(t0);
+        m.expect_by(t0 + 10 * MS);
         assert!(!m.answered_since(3, t0), "never answered");
+        // Sent at 1 ms and never received: the host held it.
+        assert!(m.excuses(3, t0 + MS));
+        // Received at 2 ms, servo 3 answered, servo 4 did not.
+        m.received(t0 + 2 * MS);
         m.answered(3, t0 + 2 * MS);
         assert!(m.answered_since(3, t0 + MS));
         assert!(m.answered_since(3, t0 + 2 * MS));
         assert!(!m.answered_since(3, t0 + 3 * MS), "an older reply");
-        assert!(!m.answered_since(4, t0), "another servo");
+        assert!(m.excuses(3, t0 + MS));
+        assert!(!m.excuses(4, t0 + MS), "received and not answered: silent");
     }
 
     #[test]
