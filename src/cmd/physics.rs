@@ -470,21 +470,17 @@ fn text(p: &Physics) -> String {
         "\nthe shoulder's moves out and back: the link's residual RMS after the worse of them (% of \
          the unshaped move's), its time penalty (the design's duration) and the design"
     );
-    let _ = writeln!(
-        s,
-        "{:>6}  {:<36} {:<36} {}",
-        "elbow", "scheduled", "fixed", "unshaped"
-    );
+    let _ = writeln!(s, "{:>6}  {:<40} {:<40} unshaped", "elbow", "scheduled", "fixed");
     for pose in &p.poses {
         let cell = |m: &Measured| {
             format!(
-                "{:>6.2} %  {:.3} s ({:.3}) {}",
+                "{:.2} %  {:.3} s ({:.3}) {}",
                 m.residual_pct_of_unshaped, m.penalty_s, m.design_s, m.design
             )
         };
         let _ = writeln!(
             s,
-            "{:>+6.2}  {:<36} {:<36} {:.4} rad",
+            "{:>+6.2}  {:<40} {:<40} {:.4} rad RMS",
             pose.elbow,
             cell(&pose.scheduled),
             cell(&pose.fixed),
