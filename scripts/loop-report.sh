@@ -8,9 +8,11 @@
 #   1. The daemon: `thirdarm run --sim` for SECONDS (default 60) with OSC angle messages at 20 Hz.
 #   2. cyclictest (Debian's rt-tests) for SECONDS: an empty real-time thread waking every 1 ms,
 #      which is the best any loop can do on this machine and kernel.
-# Then a table prints the daemon's wake-up jitter (p50, p99, p99.9, max) beside cyclictest's, so a
-# reader can tell the loop's own stalls from the machine's; then the daemon's full report (ticks,
-# overruns, OSC-in to sync-write latency, logger CPU) and the MCAP bytes per hour of logging.
+# Then a table prints the daemon's wake-up jitter (p50, p99, p99.9, max) and its late share (ticks
+# woken a period, 1 ms, or more after their instant, whose samples the core caught up) beside
+# cyclictest's, so a reader can tell the loop's own stalls from the machine's; then the daemon's
+# full report (ticks, late ticks, overruns, OSC-in to sync-write latency, logger CPU) and the MCAP
+# bytes per hour of logging.
 # Run as root (or with CAP_SYS_NICE and a memlock limit) so that both get SCHED_FIFO.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -74,6 +76,9 @@ rows = [
 print("wake-up lateness, us   daemon   cyclictest (machine floor)")
 for name, d, c in rows:
     print(f"  {name:<20} {d:>8.0f}   {c:>8.0f}")
+late_ct = 100.0 * sum(n for us, n in hist if us >= 1000) / max(total, 1)
+late_d = 100.0 * daemon["late_ticks"] / max(daemon["ticks"], 1)
+print(f"  {'late (>= 1 period), %':<20} {late_d:>8.2f}   {late_ct:>8.2f}")
 print()
 print(json.dumps(daemon, indent=2))
 PY

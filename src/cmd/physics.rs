@@ -470,7 +470,11 @@ fn text(p: &Physics) -> String {
         "\nthe shoulder's moves out and back: the link's residual RMS after the worse of them (% of \
          the unshaped move's), its time penalty (the design's duration) and the design"
     );
-    let _ = writeln!(s, "{:>6}  {:<40} {:<40} unshaped", "elbow", "scheduled", "fixed");
+    let _ = writeln!(
+        s,
+        "{:>6}  {:<40} {:<40} unshaped",
+        "elbow", "scheduled", "fixed"
+    );
     for pose in &p.poses {
         let cell = |m: &Measured| {
             format!(

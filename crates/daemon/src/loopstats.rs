@@ -104,7 +104,7 @@ impl JitterHistogram {
 #[derive(Debug, Clone, Copy)]
 pub struct LateWatch {
     window_ns: u64,
-    limit_permille: u64,
+    limit_bp: u64,
     start_ns: Option<u64>,
     ticks: u64,
     late: u64,
@@ -112,11 +112,11 @@ pub struct LateWatch {
 }
 
 impl LateWatch {
-    /// Windows of `window_ns`, the limit `limit_permille` late ticks per thousand.
-    pub fn new(window_ns: u64, limit_permille: u64) -> Self {
+    /// Windows of `window_ns`, the limit `limit_bp` late ticks per ten thousand.
+    pub fn new(window_ns: u64, limit_bp: u64) -> Self {
         LateWatch {
             window_ns,
-            limit_permille,
+            limit_bp,
             start_ns: None,
             ticks: 0,
             late: 0,
@@ -125,7 +125,7 @@ impl LateWatch {
     }
 
     /// A tick at `now_ns`, late or not. When it closes a window whose late share is above the
-    /// limit, the first time in the run: that share, per thousand.
+    /// limit, the first time in the run: that share, per ten thousand.
     pub fn tick(&mut self, now_ns: u64, late: bool) -> Option<u64> {
         let start = *self.start_ns.get_or_insert(now_ns);
         self.ticks += 1;
@@ -133,10 +133,10 @@ impl LateWatch {
         if now_ns.saturating_sub(start) < self.window_ns {
             return None;
         }
-        let permille = self.late * 1000 / self.ticks;
-        let over = self.late * 1000 > self.limit_permille * self.ticks;
+        let share_bp = self.late * 10_000 / self.ticks;
+        let over = self.late * 10_000 > self.limit_bp * self.ticks;
         (self.start_ns, self.ticks, self.late) = (Some(now_ns), 0, 0);
-        (over && !std::mem::replace(&mut self.said, true)).then_some(permille)
+        (over && !std::mem::replace(&mut self.said, true)).then_some(share_bp)
     }
 }
 
@@ -192,7 +192,7 @@ mod tests {
     #[test]
     fn a_late_share_above_the_limit_is_said_once_when_its_window_closes() {
         const S: u64 = 1_000_000_000;
-        let mut w = LateWatch::new(10 * S, 10);
+        let mut w = LateWatch::new(10 * S, 100);
         // 1 % exactly over the first window: not above the limit.
         let mut said = Vec::new();
         for k in 0..=10_000u64 {
@@ -207,7 +207,7 @@ mod tests {
                 said.push(p);
             }
         }
-        assert_eq!(said, [30]);
+        assert_eq!(said, [300]);
     }
 
     #[test]

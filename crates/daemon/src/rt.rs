@@ -56,6 +56,34 @@ impl RtGrant {
     }
 }
 
+/// Where Linux takes a process's limit on how long an idle CPU may take to wake (PM QoS).
+pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// Keep every CPU able to wake within `us` microseconds for as long as the returned file stays
+/// open: idle CPUs then stay out of the deep sleep states (or, in a virtual machine, poll
+/// instead of halting the virtual CPU), whose wake-up made about 1-2 % of the loop's ticks late
+/// on an idle 2-core virtual machine where a busy one made about 0.1 %. It costs power, as any real-time audio setup
+/// does; the file needs root or the udev rule `deploy/99-thirdarm-ftdi.rules`.
+pub fn hold_wakeup_latency(us: i32) -> io::Result<std::fs::File> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(CPU_DMA_LATENCY)?;
+    f.write_all(&us.to_ne_bytes())?;
+    Ok(f)
+}
+
+/// The log line of what [`hold_wakeup_latency`] did.
+pub fn describe_wakeup(held: &io::Result<std::fs::File>) -> String {
+    match held {
+        Ok(_) => format!("CPU wake-up latency held at 0 us ({CPU_DMA_LATENCY})"),
+        Err(e) => format!(
+            "CPU wake-up latency not held ({CPU_DMA_LATENCY}: {e}): idle CPUs may wake the loop \
+             late; the udev rule deploy/99-thirdarm-ftdi.rules lets the dialout group hold it"
+        ),
+    }
+}
+
 /// Ask for SCHED_FIFO at `priority` (1..=99) for the calling thread, and lock all current and
 /// future memory of the process. Never fails: what was refused is reported in the result.
 pub fn request_realtime(priority: i32) -> RtGrant {

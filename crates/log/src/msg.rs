@@ -752,9 +752,11 @@ mod tests {
                 "thirdarm.Stats",
                 &[
                     "bus_errors",
+                    "catch_up_max_ms",
                     "jitter_max_us",
                     "jitter_p50_us",
                     "jitter_p99_us",
+                    "late_ticks",
                     "log_dropped",
                     "osc_foreign",
                     "osc_rejected",

@@ -104,12 +104,12 @@ pub enum Fault {
         /// How long the loop did not run, ms.
         ms: u32,
     },
-    /// The host woke the control loop a sample period or more late on `permille` / 1000 of its
+    /// The host woke the control loop a sample period or more late on `share_bp` / 10 000 of its
     /// ticks over the last `window_s` s. Said once a run: each late tick is caught up, so moves
     /// keep their timing, but the goals reach the servos late and unevenly.
     LateTicks {
-        /// Late ticks per thousand.
-        permille: u16,
+        /// Late ticks per ten thousand.
+        share_bp: u16,
         /// The window measured, s.
         window_s: u16,
     },
@@ -226,14 +226,14 @@ impl Fault {
                 "the control loop did not run for {ms} ms (the host stalled), longer than \
                  loop.max_gap_ms: every joint is held where it was and pending notes are dropped"
             ),
-            Fault::LateTicks { permille, window_s } => format!(
-                "the host woke the control loop late on {:.1} % of its ticks over {window_s} s: \
+            Fault::LateTicks { share_bp, window_s } => format!(
+                "the host woke the control loop late on {:.2} % of its ticks over {window_s} s: \
                  moves keep their timing (late ticks are caught up) but goals reach the servos \
                  late; give the daemon a core of its own (CPUAffinity= in the systemd unit, \
                  isolcpus= on the kernel command line), real-time rights (the unit's \
                  LimitRTPRIO= and LimitMEMLOCK=, or rtprio in limits.conf) and a low-latency or \
                  PREEMPT_RT kernel, and keep other heavy work off this machine",
-                f64::from(permille) / 10.0
+                f64::from(share_bp) / 100.0
             ),
             Fault::SlowAdapter { ms } => format!(
                 "the USB adapter holds every reply {ms} ms (its FTDI latency timer): readings and \

@@ -9,7 +9,7 @@
 //! before it writes the present goal, so the motion keeps its timing, and the tick after it
 //! sleeps to the next grid instant (no burst of ticks). A tick whose own work takes a period or
 //! more is an *overrun*. Both are counted in `/stats`; a late share above
-//! [`LATE_WARN_PERMILLE`] over a [`LATE_WINDOW_S`] window is said once (the host is too busy).
+//! [`LATE_WARN_BP`] over a [`LATE_WINDOW_S`] window is said once (the host is too busy).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -25,8 +25,8 @@ use crate::loopstats::{JitterHistogram, LateWatch, RunReport};
 use crate::rt;
 use crate::telemetry::Telemetry;
 
-/// The late share above which the host is said to be too busy, per thousand ticks.
-pub const LATE_WARN_PERMILLE: u64 = 10;
+/// The late share above which the host is said to be too busy, per ten thousand ticks (1 %).
+pub const LATE_WARN_BP: u64 = 100;
 /// The window the late share is measured over, s.
 pub const LATE_WINDOW_S: u64 = 10;
 
@@ -73,10 +73,13 @@ pub struct ControlLoop<'a, L: ServoLink> {
 impl<L: ServoLink> ControlLoop<'_, L> {
     /// Run until the supervisor is done. Blocks the calling thread, which should be dedicated.
     pub fn run(mut self) -> RunReport {
-        if self.rt_priority > 0 {
-            // Said once, before the loop starts (logging is not allowed inside it).
+        // Held for the whole run; said once, before the loop starts (no logging inside it).
+        let _wakeup = (self.rt_priority > 0).then(|| {
             rt::request_realtime(self.rt_priority).log("control thread");
-        }
+            let held = rt::hold_wakeup_latency(0);
+            tracing::info!("control thread: {}", rt::describe_wakeup(&held));
+            held
+        });
         let grid = self.sup.core().samples();
         let period_ns = grid.time_of(1);
         let mut window = JitterHistogram::new();
@@ -84,7 +87,7 @@ impl<L: ServoLink> ControlLoop<'_, L> {
         let mut latency = JitterHistogram::new();
         let mut readings = [Ok(ServoReading::default()); MAX_JOINTS];
         let mut r = RunReport::default();
-        let mut late_watch = LateWatch::new(LATE_WINDOW_S * 1_000_000_000, LATE_WARN_PERMILLE);
+        let mut late_watch = LateWatch::new(LATE_WINDOW_S * 1_000_000_000, LATE_WARN_BP);
         let mut next = grid.next_after(rt::monotonic_ns());
         let mut next_stats = next + 1_000_000_000;
         while !self.sup.is_done() {
@@ -132,9 +135,9 @@ impl<L: ServoLink> ControlLoop<'_, L> {
             self.pass_reports();
             self.sup.core().publish(&self.published);
             let t_ns = self.sup.clock().to_unix(now);
-            if let Some(permille) = late_watch.tick(now, late) {
+            if let Some(share_bp) = late_watch.tick(now, late) {
                 let fault = Fault::LateTicks {
-                    permille: permille.min(1000) as u16,
+                    share_bp: share_bp.min(10_000) as u16,
                     window_s: LATE_WINDOW_S as u16,
                 };
                 let event = RtEvent::Fault { joint: None, fault };
