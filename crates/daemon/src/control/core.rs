@@ -139,7 +139,7 @@ pub struct ControlCore {
     samples: SampleClock,
     /// The next sample to compute; `None` until the first call after a reset anchors it at the
     /// present sample.
-    next_sample: Option<u64>,
+    next_sample: Option<NextSample>,
     /// The most samples one call catches up (`loop.max_gap_ms`).
     max_gap: u64,
     joints: Vec<JointCore>,
@@ -732,32 +732,46 @@ impl ControlCore {
         with_present: bool,
         emit: &mut Emit<'_>,
     ) -> Option<Stepped> {
-        let present = self.samples.index_at(now);
-        let mut next = *self.next_sample.get_or_insert(present);
-        if present.saturating_sub(next) > self.max_gap {
+        let mut next = match self.next_sample {
+            Some(n) => n,
+            None => self.sample(self.samples.index_at(now)),
+        };
+        if now >= next.gap_ns {
             // The host stalled too long: a shaped move resumed now would no longer be the one
-            // planned for the mount.
-            let t = self.samples.time_of(present);
-            let ms = (present - next) * 1000 / u64::from(self.samples.rate_hz());
+            // planned for the mount. Hold everything from the present sample on.
+            let present = self.samples.index_at(now);
+            let ms = (present - next.k) * 1000 / u64::from(self.samples.rate_hz());
             self.stop();
             let ms = ms.min(u64::from(u32::MAX)) as u32;
-            emit(
-                t,
-                RtEvent::Fault {
-                    joint: None,
-                    fault: Fault::HostStalled { ms },
-                },
-            );
-            next = present;
+            let fault = Fault::HostStalled { ms };
+            next = self.sample(present);
+            emit(next.t_ns, RtEvent::Fault { joint: None, fault });
         }
-        if next > present || (next == present && !with_present) {
+        // Due: before the present sample (the one after it is due too), or the present one.
+        let due = if with_present {
+            next.t_ns <= now
+        } else {
+            next.after_ns <= now
+        };
+        if !due {
             self.next_sample = Some(next);
             return None;
         }
-        self.next_sample = Some(next + 1);
-        let t = self.samples.time_of(next);
+        self.next_sample = Some(self.sample(next.k + 1));
+        let t = next.t_ns;
         let torque = self.step(t, &mut |e| emit(t, e));
         Some(Stepped { t_ns: t, torque })
+    }
+
+    /// Sample `k` as the next to compute: its instant, the next one's, and from when a call
+    /// would find it a gap too long to catch up.
+    fn sample(&self, k: u64) -> NextSample {
+        NextSample {
+            k,
+            t_ns: self.samples.time_of(k),
+            after_ns: self.samples.time_of(k + 1),
+            gap_ns: self.samples.time_of(k + self.max_gap + 1),
+        }
     }
 
     fn run(&mut self, command: Command, now: u64, emit: &mut dyn FnMut(RtEvent)) -> Option<bool> {
@@ -913,6 +927,19 @@ impl ControlCore {
             },
         }
     }
+}
+
+/// The next sample the core computes, with the instants its calls compare with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct NextSample {
+    /// Its index on the grid.
+    k: u64,
+    /// Its instant, core ns.
+    t_ns: u64,
+    /// The next sample's instant: from then on it lies before the present one.
+    after_ns: u64,
+    /// From then on, more than `max_gap` samples lie between it and the present one.
+    gap_ns: u64,
 }
 
 /// One sample [`ControlCore::step_next`] computed.

@@ -14,6 +14,9 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SampleClock {
     rate_hz: u32,
+    /// The period in whole ns when the rate divides a second (1 kHz: 1 000 000), so that the
+    /// control loop's conversions are one multiplication; 0 when it does not.
+    period_ns: u64,
 }
 
 const NS_PER_S: u128 = 1_000_000_000;
@@ -21,8 +24,15 @@ const NS_PER_S: u128 = 1_000_000_000;
 impl SampleClock {
     /// The grid of `rate_hz` samples a second (at least 1).
     pub fn new(rate_hz: u32) -> Self {
+        let rate_hz = rate_hz.max(1);
+        let exact = NS_PER_S % u128::from(rate_hz) == 0;
         SampleClock {
-            rate_hz: rate_hz.max(1),
+            rate_hz,
+            period_ns: if exact {
+                (NS_PER_S / u128::from(rate_hz)) as u64
+            } else {
+                0
+            },
         }
     }
 
@@ -38,11 +48,17 @@ impl SampleClock {
 
     /// The index of the latest sample due at or before `t_ns`.
     pub fn index_at(self, t_ns: u64) -> u64 {
+        if self.period_ns > 0 {
+            return t_ns / self.period_ns;
+        }
         (u128::from(t_ns) * u128::from(self.rate_hz) / NS_PER_S) as u64
     }
 
     /// When sample `k` is due: the first nanosecond at or after `k / rate` s.
     pub fn time_of(self, k: u64) -> u64 {
+        if self.period_ns > 0 {
+            return k.saturating_mul(self.period_ns);
+        }
         (u128::from(k) * NS_PER_S).div_ceil(u128::from(self.rate_hz)) as u64
     }
 

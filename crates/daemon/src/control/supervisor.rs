@@ -240,7 +240,9 @@ impl Outbox {
             self.dropped += 1;
             return;
         }
-        self.items[(self.head + self.len) % capacity] = (t_ns, report);
+        // No division on the control thread: the index wraps by one subtraction.
+        let at = self.head + self.len;
+        self.items[if at >= capacity { at - capacity } else { at }] = (t_ns, report);
         self.len += 1;
     }
 
@@ -254,7 +256,10 @@ impl Outbox {
             return None;
         }
         let item = self.items[self.head];
-        self.head = (self.head + 1) % self.items.len();
+        self.head += 1;
+        if self.head == self.items.len() {
+            self.head = 0;
+        }
         self.len -= 1;
         Some(item)
     }
