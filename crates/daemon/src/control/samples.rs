@@ -48,8 +48,8 @@ impl SampleClock {
 
     /// The index of the latest sample due at or before `t_ns`.
     pub fn index_at(self, t_ns: u64) -> u64 {
-        if self.period_ns > 0 {
-            return t_ns / self.period_ns;
+        if let Some(k) = t_ns.checked_div(self.period_ns) {
+            return k;
         }
         (u128::from(t_ns) * u128::from(self.rate_hz) / NS_PER_S) as u64
     }
