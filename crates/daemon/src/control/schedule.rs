@@ -105,6 +105,9 @@ struct Held {
 #[derive(Debug, Clone)]
 pub struct Schedule {
     actions: [Option<Action>; CAPACITY],
+    /// The earliest pending action's time (`u64::MAX` when none), so that a sample with nothing
+    /// due costs one comparison, not a scan of [`CAPACITY`] slots.
+    next_action_ns: u64,
     landings: [Option<Landing>; LANDINGS],
     /// On the heap: [`HELD`] commands of about 300 bytes each.
     held: Box<[Option<Held>]>,
@@ -126,6 +129,7 @@ impl Schedule {
     pub fn new() -> Self {
         Self {
             actions: [None; CAPACITY],
+            next_action_ns: u64::MAX,
             landings: [None; LANDINGS],
             held: vec![None; HELD].into_boxed_slice(),
             held_len: 0,
@@ -139,6 +143,7 @@ impl Schedule {
         match self.actions.iter_mut().find(|a| a.is_none()) {
             Some(slot) => {
                 *slot = Some(action);
+                self.next_action_ns = self.next_action_ns.min(action.at_ns());
                 true
             }
             None => false,
@@ -147,6 +152,9 @@ impl Schedule {
 
     /// The earliest action due at `now_ns`, removed from the schedule.
     pub fn pop_due(&mut self, now_ns: u64) -> Option<Action> {
+        if now_ns < self.next_action_ns {
+            return None;
+        }
         let (i, _) = self
             .actions
             .iter()
@@ -154,7 +162,15 @@ impl Schedule {
             .filter_map(|(i, a)| a.map(|a| (i, a.at_ns())))
             .filter(|&(_, t)| t <= now_ns)
             .min_by_key(|&(_, t)| t)?;
-        self.actions[i].take()
+        let action = self.actions[i].take();
+        self.next_action_ns = self
+            .actions
+            .iter()
+            .flatten()
+            .map(Action::at_ns)
+            .min()
+            .unwrap_or(u64::MAX);
+        action
     }
 
     /// Track a strike until it lands; it replaces a strike of the same joint still travelling
@@ -186,6 +202,7 @@ impl Schedule {
     /// [`Self::drop_held`]).
     pub fn clear(&mut self) {
         self.actions = [None; CAPACITY];
+        self.next_action_ns = u64::MAX;
         self.landings = [None; LANDINGS];
     }
 
