@@ -18,7 +18,7 @@ use thirdarm_daemon::control::fake::{FakeLink, VirtualLink};
 use thirdarm_daemon::control::link::{run_tick, ServoReading};
 use thirdarm_daemon::control::schedule::ClockOffset;
 use thirdarm_daemon::control::supervisor::{Phase, Supervisor, SupervisorParams};
-use thirdarm_daemon::logger::McapFile;
+use thirdarm_daemon::logger::{Created, McapFile};
 use thirdarm_log::{CommandMsg, StateMsg};
 
 fn core_tick(c: &mut Criterion) {
@@ -91,13 +91,15 @@ fn logger_write(c: &mut Criterion) {
     let joints: Vec<String> = ["shoulder", "elbow", "wrist", "stick"]
         .map(String::from)
         .to_vec();
-    let mut f = McapFile::create(
+    let Created::File(mut f) = McapFile::create(
         &dir.path().join("bench.mcap"),
         &joints,
         &serde_json::json!({}),
         0,
     )
-    .unwrap();
+    .unwrap() else {
+        panic!("a fresh directory");
+    };
     let mut t = 0u64;
     c.bench_function("log one tick: 4 commands (JSON, MCAP, zstd)", |b| {
         b.iter(|| {

@@ -186,7 +186,22 @@ pub fn wilson(k: usize, n: usize) -> Proportion {
     }
 }
 
-/// The ranks of `xs` from 1, ties given the mean of the ranks they span.
+/// How close (relative to the larger magnitude) two values must be to count as tied, and a
+/// difference as zero.
+///
+/// The study's values are means of integer ratings, so two that are equal in exact arithmetic
+/// may differ in their last bits by the order of the sums (2/3 comes out as 0.6666666666666665,
+/// ...667 or ...670); two that differ in exact arithmetic differ by at least `1 / (n1 n2)` for
+/// means over `n1` and `n2` ratings, many orders of magnitude above this tolerance for any
+/// session's counts.
+pub const TIE_RTOL: f64 = 1e-9;
+
+/// Whether `a` and `b` are the same value to [`TIE_RTOL`].
+pub fn tied(a: f64, b: f64) -> bool {
+    (a - b).abs() <= TIE_RTOL * a.abs().max(b.abs())
+}
+
+/// The ranks of `xs` from 1, ties (equal to [`TIE_RTOL`]) given the mean of the ranks they span.
 pub fn midranks(xs: &[f64]) -> Vec<f64> {
     let mut idx: Vec<usize> = (0..xs.len()).collect();
     idx.sort_by(|&a, &b| xs[a].total_cmp(&xs[b]));
@@ -194,7 +209,7 @@ pub fn midranks(xs: &[f64]) -> Vec<f64> {
     let mut i = 0;
     while i < idx.len() {
         let mut j = i;
-        while j + 1 < idx.len() && xs[idx[j + 1]] == xs[idx[i]] {
+        while j + 1 < idx.len() && tied(xs[idx[j + 1]], xs[idx[i]]) {
             j += 1;
         }
         let r = (i + j) as f64 / 2.0 + 1.0;
@@ -244,16 +259,16 @@ pub struct Wilcoxon {
 }
 
 /// The Wilcoxon signed-rank test of `x` against `y` (paired, same length): zero differences
-/// dropped, tied absolute differences mid-ranked, the exact p for at most [`EXACT_MAX`] non-zero
-/// differences and the tie-corrected normal approximation above. `None` without a non-zero
-/// difference.
+/// dropped, tied absolute differences mid-ranked (both to [`TIE_RTOL`]: equal values reached by
+/// different sums are equal), the exact p for at most [`EXACT_MAX`] non-zero differences and
+/// the tie-corrected normal approximation above. `None` without a non-zero difference.
 pub fn wilcoxon(x: &[f64], y: &[f64]) -> Option<Wilcoxon> {
     assert_eq!(x.len(), y.len(), "paired samples of different lengths");
     let d: Vec<f64> = x
         .iter()
         .zip(y)
+        .filter(|(a, b)| !tied(**a, **b))
         .map(|(a, b)| a - b)
-        .filter(|d| *d != 0.0)
         .collect();
     let n = d.len();
     if n == 0 {
@@ -298,14 +313,14 @@ pub fn wilcoxon(x: &[f64], y: &[f64]) -> Option<Wilcoxon> {
     })
 }
 
-/// The sizes of the groups of equal values in `xs`.
+/// The sizes of the groups of equal values (to [`TIE_RTOL`]) in `xs`.
 fn tie_sizes(xs: &[f64]) -> Vec<f64> {
     let mut s = xs.to_vec();
     s.sort_by(f64::total_cmp);
     let mut out = Vec::new();
     let mut i = 0;
     while i < s.len() {
-        let j = s[i..].iter().take_while(|v| **v == s[i]).count();
+        let j = s[i..].iter().take_while(|v| tied(**v, s[i])).count();
         out.push(j as f64);
         i += j;
     }
@@ -412,18 +427,49 @@ mod tests {
         assert!(mean_ci(&[3.0]).lo.is_nan());
     }
 
+    /// The percentile bootstrap, computed here the textbook way with the same seeded generator:
+    /// resample with replacement, sort the means, take the 2.5 % and 97.5 % points.
     #[test]
-    fn the_bootstrap_repeats_with_its_seed_and_brackets_the_mean() {
-        let xs = [1.0, 2.0, 2.0, 3.0, 4.0, 5.0, 5.0, 5.0];
-        let a = bootstrap_mean_ci(&xs, 2000, 9);
-        assert_eq!(a, bootstrap_mean_ci(&xs, 2000, 9));
-        let mean = xs.iter().sum::<f64>() / 8.0;
-        assert!(
-            a.0 < mean && mean < a.1 && a.0 >= 1.0 && a.1 <= 5.0,
-            "{a:?}"
+    fn the_bootstrap_is_the_percentile_interval_of_the_resampled_means() {
+        let xs = [1.3, 2.1, 2.2, 3.7, 4.05, 4.9, 5.0, 4.6];
+        let (resamples, seed) = (2000, 9);
+        let mut rng = crate::order::SplitMix64::new(seed);
+        let mut means: Vec<f64> = (0..resamples)
+            .map(|_| {
+                let mut sum = 0.0;
+                for _ in 0..xs.len() {
+                    sum += xs[rng.below(xs.len())];
+                }
+                sum / xs.len() as f64
+            })
+            .collect();
+        means.sort_by(f64::total_cmp);
+        let expected = (means[50], means[1950]);
+        assert_eq!(bootstrap_mean_ci(&xs, resamples, seed), expected);
+        assert_ne!(
+            bootstrap_mean_ci(&xs, resamples, seed + 1),
+            expected,
+            "another seed, other resamples"
         );
         // A constant sample resamples to itself.
         assert_eq!(bootstrap_mean_ci(&[4.0; 5], 100, 1), (4.0, 4.0));
+    }
+
+    /// Its coverage on simulated data: the interval of the mean of 40 ratings drawn uniformly
+    /// from 1-5 (true mean 3) contains 3 in about 95 % of 400 simulated studies.
+    #[test]
+    fn the_bootstrap_interval_covers_the_true_mean_about_95_percent_of_the_time() {
+        let mut draw = crate::order::SplitMix64::new(77);
+        let trials = 400;
+        let covered = (0..trials)
+            .filter(|&t| {
+                let xs: Vec<f64> = (0..40).map(|_| (draw.below(5) + 1) as f64).collect();
+                let (lo, hi) = bootstrap_mean_ci(&xs, 1000, t);
+                lo <= 3.0 && 3.0 <= hi
+            })
+            .count();
+        // Binomial(400, 0.95): sd 4.4; the percentile bootstrap undercovers a little at n = 40.
+        assert!((360..=395).contains(&covered), "{covered} of {trials}");
     }
 
     #[test]
@@ -478,14 +524,124 @@ mod tests {
         assert!(wilcoxon(&[1.0, 2.0], &[1.0, 2.0]).is_none());
     }
 
+    /// The two-sided exact p of the signed-rank test by brute force over every sign pattern,
+    /// on ranks given in halves (integers): independent of [`exact_p`]'s counting.
+    fn brute_force_p(doubled_ranks: &[u64], doubled_w_plus: u64) -> f64 {
+        let n = doubled_ranks.len();
+        let (mut le, mut ge) = (0u64, 0u64);
+        for signs in 0u32..(1 << n) {
+            let w: u64 = (0..n)
+                .filter(|i| signs >> i & 1 == 1)
+                .map(|i| doubled_ranks[i])
+                .sum();
+            le += u64::from(w <= doubled_w_plus);
+            ge += u64::from(w >= doubled_w_plus);
+        }
+        (2.0 * le.min(ge) as f64 / f64::from(1u32 << n)).min(1.0)
+    }
+
+    /// Mid-ranks of integer keys, doubled so that they stay integers.
+    fn doubled_midranks(keys: &[i64]) -> Vec<u64> {
+        keys.iter()
+            .map(|&k| {
+                let below = keys.iter().filter(|&&o| o < k).count() as u64;
+                let same = keys.iter().filter(|&&o| o == k).count() as u64;
+                2 * below + same + 1
+            })
+            .collect()
+    }
+
+    /// Comfort scores are means of three integer ratings, and differences equal in exact
+    /// arithmetic come out of different sums in different last bits (5/3 - 3/3, 8/3 - 6/3 and
+    /// 10/3 - 8/3 are three different floats): ranked as ties, as an enumeration over the exact
+    /// differences (in thirds, integers) finds.
     #[test]
-    fn wilcoxon_above_the_exact_limit_is_the_normal_approximation() {
-        let x: Vec<f64> = (0..40).map(|i| f64::from(i % 5) + 1.0).collect();
+    fn equal_differences_from_different_sums_are_ties() {
+        // Per subject, the sums of three ratings in the two conditions.
+        let sums: [(i64, i64); 8] = [
+            (5, 3),
+            (8, 6),
+            (10, 8),
+            (7, 6),
+            (6, 7),
+            (12, 9),
+            (9, 11),
+            (14, 10),
+        ];
+        let mean = |s: i64| s as f64 / 3.0;
+        let x: Vec<f64> = sums.iter().map(|s| mean(s.0)).collect();
+        let y: Vec<f64> = sums.iter().map(|s| mean(s.1)).collect();
+        let d: Vec<f64> = x.iter().zip(&y).map(|(a, b)| a - b).collect();
+        assert!(d[0] != d[1] && d[1] != d[2], "the floats differ: {d:?}");
+        let thirds: Vec<i64> = sums.iter().map(|s| s.0 - s.1).collect();
+        let ranks = doubled_midranks(&thirds.iter().map(|t| t.abs()).collect::<Vec<_>>());
+        let w_plus: u64 = ranks
+            .iter()
+            .zip(&thirds)
+            .filter(|(_, t)| **t > 0)
+            .map(|(r, _)| r)
+            .sum();
+        let w = wilcoxon(&x, &y).unwrap();
+        assert_eq!(w.w_plus, w_plus as f64 / 2.0);
+        // |d| in thirds: 1, 1 (mid-rank 1.5), 2, 2, 2, 2 (4.5), 3 (7), 4 (8); positive: three
+        // 2s, a 1, the 3 and the 4.
+        assert_eq!(w.w_plus, 30.0);
+        close(w.p, brute_force_p(&ranks, w_plus), 1e-15);
+        close(w.p, 0.125, 1e-15);
+        // The tie correction of the normal deviate counts the four 2s and the two 1s:
+        // var = n(n+1)(2n+1)/24 - sum(t^3 - t)/48.
+        let var = 8.0 * 9.0 * 17.0 / 24.0 - (60.0 + 6.0) / 48.0;
+        close(w.z, (30.0 - 18.0) / f64::sqrt(var), 1e-12);
+        // A difference that is zero in exact arithmetic is dropped, however it came out.
+        let z = wilcoxon(&[mean(10) - mean(3), 2.0], &[mean(7), 1.0]).unwrap();
+        assert_eq!(z.n, 1, "{z:?}");
+    }
+
+    /// Spearman's mid-ranks count the same ties.
+    #[test]
+    fn spearman_ranks_equal_means_from_different_sums_as_ties() {
+        let x: Vec<f64> = [5, 8, 10, 4]
+            .iter()
+            .map(|&s| s as f64 / 3.0 - (s - 2) as f64 / 3.0)
+            .collect();
+        assert_eq!(midranks(&x), vec![2.5, 2.5, 2.5, 2.5], "{x:?}");
+    }
+
+    /// Above [`EXACT_MAX`] non-zero differences, on tied data whose W+ is not W- (so z is not
+    /// 0 whatever the variance): the tie-corrected normal approximation, written out here, and
+    /// the value `scipy.stats.wilcoxon(x, y, method="approx", correction=False)` gives for it
+    /// (scipy 1.17).
+    #[test]
+    fn wilcoxon_above_the_exact_limit_is_the_tie_corrected_normal_approximation() {
+        let x: Vec<f64> = (0..40)
+            .map(|i| f64::from(i % 5) + 1.0 + f64::from(u8::from(i % 2 == 0)))
+            .collect();
         let y: Vec<f64> = (0..40).map(|i| f64::from((i * 7 + 3) % 5) + 1.0).collect();
         let w = wilcoxon(&x, &y).unwrap();
-        assert!(w.n > EXACT_MAX);
         assert_eq!(w.method, PMethod::Normal);
-        close(w.p, 2.0 * (1.0 - normal_cdf(w.z.abs())), 1e-15);
+        assert_eq!((w.n, w.w_plus, w.w_minus), (32, 338.0, 190.0));
+        // The ties among the 32 |d|, by hand: count each size.
+        let d: Vec<i64> = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - b) as i64)
+            .filter(|d| *d != 0)
+            .collect();
+        let mut correction = 0.0;
+        for size in 1..=5 {
+            let t = d.iter().filter(|v| v.abs() == size).count() as f64;
+            correction += t * t * t - t;
+        }
+        let n = 32.0;
+        let var = n * (n + 1.0) * (2.0 * n + 1.0) / 24.0 - correction / 48.0;
+        let z = (338.0 - n * (n + 1.0) / 4.0) / var.sqrt();
+        close(w.z, z, 1e-12);
+        close(w.p, 2.0 * (1.0 - normal_cdf(z)), 1e-15);
+        close(w.p, 0.16212226704447286, 1e-12);
+        // Without the tie correction the p would differ (so the test sees it).
+        let plain = n * (n + 1.0) * (2.0 * n + 1.0) / 24.0;
+        let p_plain = 2.0 * (1.0 - normal_cdf((338.0 - 264.0) / plain.sqrt()));
+        assert!((p_plain - w.p).abs() > 1e-3, "{p_plain} vs {}", w.p);
         // Independently: Φ(1.959964) = 0.975.
         close(normal_cdf(Z_975), 0.975, 1e-12);
     }

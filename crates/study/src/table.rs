@@ -101,8 +101,8 @@ impl Row {
 pub fn parse(text: &str) -> Result<Vec<Row>, String> {
     let mut rows = Vec::new();
     let records = records(text);
-    for (line, fields, complete) in records {
-        if !complete {
+    for (line, fields, end) in records {
+        if end.is_none() {
             break;
         }
         if line == 1 && fields.join(",") == HEADER {
@@ -129,18 +129,25 @@ pub fn parse(text: &str) -> Result<Vec<Row>, String> {
     Ok(rows)
 }
 
-/// The CSV records of `text`: (line of its start, fields, ended by a newline).
-fn records(text: &str) -> Vec<(usize, Vec<String>, bool)> {
+/// The length of `text` up to the end of its last complete record (its newline included): what a
+/// table cut short by a crash keeps, once the torn record after it is cut away.
+pub fn complete_len(text: &str) -> usize {
+    records(text).iter().filter_map(|r| r.2).last().unwrap_or(0)
+}
+
+/// The CSV records of `text`: (line of its start, fields, the byte just past the newline that
+/// ends it; `None` for a last record cut short).
+fn records(text: &str) -> Vec<(usize, Vec<String>, Option<usize>)> {
     let mut out = Vec::new();
     let mut fields = Vec::new();
     let mut field = String::new();
     let mut quoted = false;
     let mut line = 1;
     let mut start = 1;
-    let mut chars = text.chars().peekable();
-    while let Some(c) = chars.next() {
+    let mut chars = text.char_indices().peekable();
+    while let Some((at, c)) = chars.next() {
         match (quoted, c) {
-            (true, '"') if chars.peek() == Some(&'"') => {
+            (true, '"') if chars.peek().map(|p| p.1) == Some('"') => {
                 chars.next();
                 field.push('"');
             }
@@ -149,7 +156,7 @@ fn records(text: &str) -> Vec<(usize, Vec<String>, bool)> {
             (false, ',') => fields.push(std::mem::take(&mut field)),
             (false, '\n') => {
                 fields.push(std::mem::take(&mut field));
-                out.push((start, std::mem::take(&mut fields), true));
+                out.push((start, std::mem::take(&mut fields), Some(at + 1)));
                 line += 1;
                 start = line;
             }
@@ -162,9 +169,9 @@ fn records(text: &str) -> Vec<(usize, Vec<String>, bool)> {
             }
         }
     }
-    if !field.is_empty() || !fields.is_empty() {
+    if !field.is_empty() || !fields.is_empty() || quoted {
         fields.push(field);
-        out.push((start, fields, false));
+        out.push((start, fields, None));
     }
     out
 }
@@ -265,6 +272,13 @@ mod tests {
         assert_eq!(parse(&text).unwrap(), rows);
         // A last line cut short is dropped; a malformed one named.
         assert_eq!(parse(&format!("{text}s1,rating,3,sh")).unwrap(), rows);
+        // Cut at every byte of the comment's row (whose quoted field holds a newline), the
+        // complete part is the rows before it.
+        let before = text.len() - rows[1].to_csv().len();
+        for cut in before..text.len() {
+            assert_eq!(complete_len(&text[..cut]), before, "cut at {cut}");
+        }
+        assert_eq!(complete_len(&text), text.len());
         let e = parse(&format!("{text}s1,rating,x,a,b,c,1\n")).unwrap_err();
         assert_eq!(e, "line 5: block \"x\"");
     }

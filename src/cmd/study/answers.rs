@@ -1,8 +1,10 @@
 //! Where a session's answers come from: the terminal (a prompt per question, asked again on bad
 //! input) or a tablet over OSC (docs/design.md, *User study*: `/study/ask...` out,
 //! `/study/rating s i`, `/study/choice s`, `/study/comment s` in, each acknowledged or refused
-//! with the reason on the tablet's address). Either way an answer is handed to the caller, which
-//! stores it, before it is acknowledged: an acknowledged answer is never lost.
+//! with the reason on the tablet's address). Either way an answer is handed to the caller's
+//! `store`, which keeps it on disk, before it is acknowledged: an acknowledged answer is never
+//! lost. An answer `store` could not keep (a full disk, say) is refused with the reason and asked
+//! again.
 
 use std::io::{BufRead, Write};
 use std::net::{SocketAddr, UdpSocket};
@@ -17,6 +19,10 @@ use crate::cmd::daemon_link::{messages, send_to};
 /// How often the tablet is asked again for what is still missing (a tablet that joined late or
 /// lost a datagram catches up).
 const ASK_AGAIN: Duration = Duration::from_secs(3);
+
+/// Where an answer is kept before its acknowledgement; an `Err` refuses it (with the reason)
+/// and asks it again.
+pub type Store<'a, T> = dyn FnMut(&T) -> anyhow::Result<()> + 'a;
 
 /// The source of a session's answers.
 pub enum Answers {
@@ -43,8 +49,7 @@ impl Answers {
                         "{} ({}-{}): {} ",
                         item.name, item.min, item.max, item.question
                     );
-                    let v = ask(&prompt, |s| rating(item, s))?;
-                    store(item, v)?;
+                    ask(&prompt, |s| rating(item, s), |v: &i64| store(item, *v))?;
                 }
                 Ok(())
             }
@@ -59,8 +64,12 @@ impl Answers {
         }
     }
 
-    /// The forced choice among `options`.
-    pub fn choice(&mut self, options: &[&str]) -> anyhow::Result<String> {
+    /// The forced choice among `options`, kept by `store` before it is acknowledged.
+    pub fn choice(
+        &mut self,
+        options: &[&str],
+        store: &mut Store<'_, String>,
+    ) -> anyhow::Result<()> {
         match self {
             Answers::Terminal => ask(
                 &format!(
@@ -74,18 +83,21 @@ impl Answers {
                         .map(|o| o.to_string())
                         .ok_or_else(|| format!("please answer one of {}", options.join(", ")))
                 },
+                store,
             ),
-            Answers::Tablet(t) => t.choice(options),
+            Answers::Tablet(t) => t.choice(options, store),
         }
     }
 
-    /// The free comment (may be empty).
-    pub fn comment(&mut self) -> anyhow::Result<String> {
+    /// The free comment (may be empty), kept by `store` before it is acknowledged.
+    pub fn comment(&mut self, store: &mut Store<'_, String>) -> anyhow::Result<()> {
         match self {
-            Answers::Terminal => ask("Any comment? (one line, may be empty) ", |s| {
-                Ok(s.to_owned())
-            }),
-            Answers::Tablet(t) => t.comment(),
+            Answers::Terminal => ask(
+                "Any comment? (one line, may be empty) ",
+                |s| Ok(s.to_owned()),
+                store,
+            ),
+            Answers::Tablet(t) => t.comment(store),
         }
     }
 
@@ -98,15 +110,16 @@ impl Answers {
     }
 }
 
-/// A subject measure asked in the terminal (any text but an empty one).
-pub fn measure(name: &str, question: &str) -> anyhow::Result<String> {
-    ask(&format!("{name}: {question} "), |s| {
+/// A subject measure asked in the terminal (any text but an empty one), kept by `store`.
+pub fn measure(name: &str, question: &str, store: &mut Store<'_, String>) -> anyhow::Result<()> {
+    let given = |s: &str| {
         if s.is_empty() {
             Err("please give a value".into())
         } else {
             Ok(s.to_owned())
         }
-    })
+    };
+    ask(&format!("{name}: {question} "), given, store)
 }
 
 /// A rating as typed: a whole number within the item's scale.
@@ -128,9 +141,13 @@ fn rating(item: &Item, s: &str) -> Result<i64, String> {
     }
 }
 
-/// Prompt on stdout and read stdin lines until `parse` accepts one; the reason is shown and the
-/// question put again otherwise.
-fn ask<T>(prompt: &str, parse: impl Fn(&str) -> Result<T, String>) -> anyhow::Result<T> {
+/// Prompt on stdout and read stdin lines until `parse` accepts one and `store` keeps it; the
+/// reason is shown and the question put again otherwise.
+fn ask<T>(
+    prompt: &str,
+    parse: impl Fn(&str) -> Result<T, String>,
+    mut store: impl FnMut(&T) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     let stdin = std::io::stdin();
     loop {
         print!("{prompt}");
@@ -142,11 +159,16 @@ fn ask<T>(prompt: &str, parse: impl Fn(&str) -> Result<T, String>) -> anyhow::Re
                  are kept: run the same command again to resume"
             );
         }
-        match parse(line.trim()) {
-            Ok(v) => return Ok(v),
-            Err(why) => println!("  {why}: please answer again"),
+        match parse(line.trim()).map(|v| store(&v).map_err(|e| not_saved(&e))) {
+            Ok(Ok(())) => return Ok(()),
+            Ok(Err(why)) | Err(why) => println!("  {why}: please answer again"),
         }
     }
+}
+
+/// Why an answer could not be kept, as said to the one who gave it.
+fn not_saved(e: &anyhow::Error) -> String {
+    format!("not saved ({e:#})")
 }
 
 /// A tablet on the network: asked on its address, answering to the runner's port.
@@ -305,7 +327,10 @@ impl Tablet {
                 t.refuse(&m.addr, why)?;
                 return Ok(Taken::More);
             }
-            store(item, value)?;
+            if let Err(e) = store(item, value) {
+                t.refuse(&m.addr, not_saved(&e))?;
+                return Ok(Taken::More);
+            }
             t.send(
                 "/study/ack",
                 vec![OscType::String(name.into()), OscType::Int(value as i32)],
@@ -319,9 +344,9 @@ impl Tablet {
         })
     }
 
-    fn choice(&mut self, options: &[&str]) -> anyhow::Result<String> {
-        let mut chosen: Option<String> = None;
-        let ask = |t: &Tablet, _: &Option<String>| {
+    fn choice(&mut self, options: &[&str], store: &mut Store<'_, String>) -> anyhow::Result<()> {
+        let mut chosen = false;
+        let ask = |t: &Tablet, _: &bool| {
             t.send(
                 "/study/ask/choice",
                 options
@@ -336,8 +361,12 @@ impl Tablet {
             }
             match &m.args[..] {
                 [OscType::String(c)] if options.contains(&c.as_str()) => {
+                    if let Err(e) = store(c) {
+                        t.refuse(&m.addr, not_saved(&e))?;
+                        return Ok(Taken::More);
+                    }
                     t.send("/study/ack/choice", vec![OscType::String(c.clone())])?;
-                    *chosen = Some(c.clone());
+                    *chosen = true;
                     Ok(Taken::Done)
                 }
                 [OscType::String(c)] => {
@@ -351,21 +380,22 @@ impl Tablet {
                     Ok(Taken::More)
                 }
             }
-        })?;
-        Ok(chosen.expect("set when done"))
+        })
     }
 
-    fn comment(&mut self) -> anyhow::Result<String> {
-        let mut comment: Option<String> = None;
-        let ask = |t: &Tablet, _: &Option<String>| t.send("/study/ask/comment", vec![]);
-        self.wait(&mut comment, ask, |t, comment, m| {
+    fn comment(&mut self, store: &mut Store<'_, String>) -> anyhow::Result<()> {
+        let ask = |t: &Tablet, _: &()| t.send("/study/ask/comment", vec![]);
+        self.wait(&mut (), ask, |t, (), m| {
             if m.addr != "/study/comment" {
                 return Ok(Taken::NotAsked);
             }
             match &m.args[..] {
                 [OscType::String(c)] => {
+                    if let Err(e) = store(c) {
+                        t.refuse(&m.addr, not_saved(&e))?;
+                        return Ok(Taken::More);
+                    }
                     t.send("/study/ack/comment", vec![])?;
-                    *comment = Some(c.clone());
                     Ok(Taken::Done)
                 }
                 args => {
@@ -374,8 +404,7 @@ impl Tablet {
                     Ok(Taken::More)
                 }
             }
-        })?;
-        Ok(comment.expect("set when done"))
+        })
     }
 }
 
@@ -387,5 +416,96 @@ fn int(v: &OscType) -> Option<i64> {
         OscType::Float(f) if f.fract() == 0.0 && f.abs() < 1e9 => Some(*f as i64),
         OscType::Double(f) if f.fract() == 0.0 && f.abs() < 1e9 => Some(*f as i64),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Arc;
+
+    /// A tablet on loopback: its socket, and the runner's side bound to answer it.
+    fn pair() -> (UdpSocket, Tablet) {
+        let tablet = UdpSocket::bind("127.0.0.1:0").unwrap();
+        tablet
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
+        let runner =
+            Tablet::bind("127.0.0.1:0".parse().unwrap(), tablet.local_addr().unwrap()).unwrap();
+        (tablet, runner)
+    }
+
+    /// The tablet's next message with address `addr` (others skipped).
+    fn expect(tablet: &UdpSocket, addr: &str) -> OscMessage {
+        let mut buf = [0u8; 4096];
+        loop {
+            let (n, _) = tablet
+                .recv_from(&mut buf)
+                .expect("a message from the runner");
+            let (_, p) = rosc::decoder::decode_udp(&buf[..n]).unwrap();
+            if let Some(m) = messages(p).into_iter().find(|m| m.addr == addr) {
+                return m;
+            }
+        }
+    }
+
+    /// Each answer is kept before it is acknowledged; one whose keeping fails is refused with
+    /// the reason and asked again, and the next try is kept and acknowledged.
+    #[test]
+    fn an_answer_is_on_disk_before_its_ack_and_a_failed_write_is_refused_and_asked_again() {
+        let (tablet, mut runner) = pair();
+        let runner_addr = runner.socket.local_addr().unwrap();
+        let tries = Arc::new(AtomicUsize::new(0));
+        let kept = Arc::new(AtomicUsize::new(0));
+        let (t2, k2) = (tries.clone(), kept.clone());
+        let session = std::thread::spawn(move || {
+            let mut store = |c: &String| {
+                // The first try finds the disk full.
+                if t2.fetch_add(1, Ordering::SeqCst) == 0 {
+                    anyhow::bail!("No space left on device");
+                }
+                assert_eq!(c, "shaped");
+                // A slow disk: an ack sent before the answer is kept would come first.
+                std::thread::sleep(Duration::from_millis(100));
+                k2.fetch_add(1, Ordering::SeqCst);
+                Ok(())
+            };
+            runner.choice(&["shaped", "unshaped"], &mut store).unwrap();
+            let mut comment = |c: &String| {
+                assert_eq!(c, "smooth");
+                std::thread::sleep(Duration::from_millis(100));
+                k2.fetch_add(1, Ordering::SeqCst);
+                Ok(())
+            };
+            runner.comment(&mut comment).unwrap();
+            runner.refused
+        });
+        let send = |addr: &str, s: &str| {
+            let m = OscMessage {
+                addr: addr.into(),
+                args: vec![OscType::String(s.into())],
+            };
+            let b = rosc::encoder::encode(&rosc::OscPacket::Message(m)).unwrap();
+            tablet.send_to(&b, runner_addr).unwrap();
+        };
+        expect(&tablet, "/study/ask/choice");
+        send("/study/choice", "shaped");
+        let refused = expect(&tablet, "/study/refused");
+        let why = format!("{:?}", refused.args);
+        assert!(
+            why.contains("not saved") && why.contains("No space left"),
+            "{why}"
+        );
+        assert_eq!(kept.load(Ordering::SeqCst), 0, "refused, not kept");
+        send("/study/choice", "shaped");
+        expect(&tablet, "/study/ack/choice");
+        assert_eq!(kept.load(Ordering::SeqCst), 1, "kept before the ack");
+        expect(&tablet, "/study/ask/comment");
+        send("/study/comment", "smooth");
+        expect(&tablet, "/study/ack/comment");
+        assert_eq!(kept.load(Ordering::SeqCst), 2, "kept before the ack");
+        assert_eq!(session.join().unwrap(), 1);
+        assert_eq!(tries.load(Ordering::SeqCst), 2);
     }
 }

@@ -1,6 +1,9 @@
 //! The study directory: `subjects.csv` (each subject's enrolment number and order of
 //! conditions, fixed at enrolment) and `ratings.csv` (every answer, appended and fsynced as it
-//! arrives), so a session that is interrupted resumes where it stopped.
+//! arrives, and a new file's directory fsynced too), so a session that is interrupted resumes
+//! where it stopped. A write the interruption cut short leaves a torn last line: opening the
+//! directory cuts it away, so that its answer is asked again and the next one starts a line of
+//! its own.
 
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -28,15 +31,35 @@ pub struct Enrolment {
 /// The study directory.
 pub struct StudyDir {
     path: PathBuf,
+    /// What opening it repaired, to say.
+    repaired: Vec<String>,
 }
 
 impl StudyDir {
-    /// The directory at `path`, created if missing.
+    /// The directory at `path`, created if missing, its tables' torn last lines cut away.
     pub fn open(path: &Path) -> anyhow::Result<StudyDir> {
         std::fs::create_dir_all(path).with_context(|| format!("creating {}", path.display()))?;
-        Ok(StudyDir {
+        let mut dir = StudyDir {
             path: path.to_owned(),
-        })
+            repaired: Vec::new(),
+        };
+        for (file, what) in [
+            (dir.ratings(), "its answer is asked again"),
+            (dir.subjects(), "that subject is enrolled again"),
+        ] {
+            if let Some(cut) = repair(&file)? {
+                dir.repaired.push(format!(
+                    "{}: cut a torn last line ({cut} bytes of a write an interruption cut short); {what}",
+                    file.display()
+                ));
+            }
+        }
+        Ok(dir)
+    }
+
+    /// What opening the directory repaired, one sentence each.
+    pub fn repaired(&self) -> &[String] {
+        &self.repaired
     }
 
     /// Its path.
@@ -49,10 +72,15 @@ impl StudyDir {
         self.path.join("ratings.csv")
     }
 
+    /// The enrolment table.
+    fn subjects(&self) -> PathBuf {
+        self.path.join("subjects.csv")
+    }
+
     /// `subject`'s enrolment: as recorded, or the next number with its order drawn now (and
     /// recorded before the session starts, so a resumed session keeps its order).
     pub fn enrol(&self, subject: &str, protocol: &Protocol) -> anyhow::Result<Enrolment> {
-        let path = self.path.join("subjects.csv");
+        let path = self.subjects();
         let text = read_or_empty(&path)?;
         let mut count = 0;
         for (i, line) in text.lines().enumerate().skip(1) {
@@ -132,7 +160,10 @@ fn read_or_empty(path: &Path) -> anyhow::Result<String> {
     }
 }
 
+/// Append `text` to `path` and fsync it; a file this creates has its directory fsynced too, so
+/// that the file itself survives a crash, not only its data.
 fn append_synced(path: &Path, text: &str) -> anyhow::Result<()> {
+    let created = !path.exists();
     let mut f: File = OpenOptions::new()
         .create(true)
         .append(true)
@@ -140,7 +171,130 @@ fn append_synced(path: &Path, text: &str) -> anyhow::Result<()> {
         .with_context(|| format!("opening {}", path.display()))?;
     f.write_all(text.as_bytes())
         .and_then(|()| f.sync_data())
-        .with_context(|| format!("writing {}", path.display()))
+        .with_context(|| format!("writing {}", path.display()))?;
+    if created {
+        sync_dir(path)?;
+    }
+    Ok(())
+}
+
+/// Fsync the directory holding `path`.
+fn sync_dir(path: &Path) -> anyhow::Result<()> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+    let dir = dir.unwrap_or(Path::new("."));
+    File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("syncing the directory {}", dir.display()))
+}
+
+/// Cut `path`'s torn last record (a write cut short: no newline after it), if it has one, and
+/// fsync; how many bytes were cut.
+fn repair(path: &Path) -> anyhow::Result<Option<usize>> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    // A write cut inside a multi-byte character leaves it invalid: that is in the torn record.
+    let text = match std::str::from_utf8(&bytes) {
+        Ok(t) => t,
+        Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or_default(),
+    };
+    let keep = table::complete_len(text);
+    if keep == bytes.len() {
+        return Ok(None);
+    }
+    let f = OpenOptions::new()
+        .write(true)
+        .open(path)
+        .with_context(|| format!("opening {} to repair it", path.display()))?;
+    f.set_len(keep as u64)
+        .and_then(|()| f.sync_all())
+        .with_context(|| format!("cutting the torn last line of {}", path.display()))?;
+    Ok(Some(bytes.len() - keep))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use thirdarm_study::table::Kind;
+
+    fn row(i: u32, value: &str) -> Row {
+        Row {
+            subject: "s1".into(),
+            kind: if i < 3 { Kind::Rating } else { Kind::Comment },
+            block: i.min(2),
+            condition: if i < 3 {
+                "shaped".into()
+            } else {
+                String::new()
+            },
+            item: if i < 3 {
+                format!("item{i}")
+            } else {
+                String::new()
+            },
+            value: value.into(),
+            unix_time: 1.25 + f64::from(i),
+        }
+    }
+
+    /// A table cut at every byte of its last row (a comment with a quoted newline and a
+    /// two-byte character) opens readable with every answer but the torn one, and the next
+    /// answer lands on a line of its own.
+    #[test]
+    fn a_torn_last_line_is_cut_at_open_and_the_next_answer_starts_a_line() {
+        let rows = [
+            row(1, "4"),
+            row(2, "5"),
+            row(3, "lighter, \"calmer\"\nand smooth ó"),
+        ];
+        let full: String = std::iter::once(format!("{HEADER}\n"))
+            .chain(rows.iter().map(Row::to_csv))
+            .collect();
+        let last = rows[2].to_csv().len();
+        for cut in full.len() - last + 1..full.len() {
+            let tmp = tempfile::tempdir().unwrap();
+            std::fs::write(tmp.path().join("ratings.csv"), &full.as_bytes()[..cut]).unwrap();
+            let dir = StudyDir::open(tmp.path()).unwrap();
+            assert_eq!(dir.repaired().len(), 1, "cut at {cut}");
+            assert_eq!(dir.rows().unwrap(), rows[..2], "cut at {cut}");
+            dir.append(&rows[2]).unwrap();
+            assert_eq!(dir.rows().unwrap(), rows, "cut at {cut}");
+        }
+        // Whole, nothing is cut.
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::write(tmp.path().join("ratings.csv"), &full).unwrap();
+        assert!(StudyDir::open(tmp.path()).unwrap().repaired().is_empty());
+    }
+
+    /// The same for the enrolment table: a subject whose line was torn is enrolled again, with
+    /// the same number and order.
+    #[test]
+    fn a_torn_enrolment_is_cut_and_the_subject_enrolled_again() {
+        let protocol = Protocol::parse(
+            "name = \"t\"\nconditions = [\"a\", \"b\", \"c\"]\nblock_s = 1\ncounterbalance = \"latin\"\n[[item]]\nname = \"x\"\nquestion = \"q\"\n",
+        )
+        .unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = StudyDir::open(tmp.path()).unwrap();
+        let first = dir.enrol("s1", &protocol).unwrap();
+        let second = dir.enrol("s2", &protocol).unwrap();
+        let path = tmp.path().join("subjects.csv");
+        let full = std::fs::read(&path).unwrap();
+        let s2_line = format!(
+            "1,s2,{},{}\n",
+            second.counterbalance,
+            second.order.join(" ")
+        );
+        for cut in full.len() - s2_line.len() + 1..full.len() {
+            std::fs::write(&path, &full[..cut]).unwrap();
+            let dir = StudyDir::open(tmp.path()).unwrap();
+            assert_eq!(dir.repaired().len(), 1, "cut at {cut}");
+            assert_eq!(dir.enrol("s1", &protocol).unwrap(), first);
+            assert_eq!(dir.enrol("s2", &protocol).unwrap(), second, "cut at {cut}");
+        }
+    }
 }
 
 /// A seed from the clock, for a random order whose protocol names none (it is recorded).

@@ -67,6 +67,9 @@ pub fn run(args: RunArgs) -> CmdResult {
     }
 
     let dir = StudyDir::open(&args.dir)?;
+    for repair in dir.repaired() {
+        eprintln!("{repair}");
+    }
     let enrolment = dir.enrol(&args.subject, &protocol)?;
     let order: Vec<usize> = enrolment
         .order
@@ -162,11 +165,11 @@ pub fn run(args: RunArgs) -> CmdResult {
         if progress.measures.contains(&m.name) {
             continue;
         }
-        let value = match given.get(&m.name) {
-            Some(v) => v.clone(),
-            None => answers::measure(&m.name, &m.question)?,
-        };
-        session.keep(&link, Kind::Subject, 0, "", &m.name, &value)?;
+        let mut keep = |v: &String| session.keep(&link, Kind::Subject, 0, "", &m.name, v);
+        match given.get(&m.name) {
+            Some(v) => keep(v)?,
+            None => answers::measure(&m.name, &m.question, &mut keep)?,
+        }
     }
 
     let fitted = match &protocol.calibration {
@@ -207,7 +210,6 @@ pub fn run(args: RunArgs) -> CmdResult {
         play(&link, &session, block, condition, &protocol.steps)?;
         let rest_until = Instant::now() + Duration::from_secs_f64(protocol.rest_s);
         let mut store = |item: &thirdarm_study::protocol::Item, value: i64| {
-            given_now += 1;
             session.keep(
                 &link,
                 Kind::Rating,
@@ -215,19 +217,21 @@ pub fn run(args: RunArgs) -> CmdResult {
                 condition,
                 &item.name,
                 &value.to_string(),
-            )
+            )?;
+            given_now += 1;
+            Ok(())
         };
         answers.ratings((&args.subject, block, condition), &missing, &mut store)?;
         std::thread::sleep(rest_until.saturating_duration_since(Instant::now()));
     }
     let moving = protocol.moving();
     if moving.len() >= 2 && !progress.chose {
-        let c = answers.choice(&moving)?;
-        session.keep(&link, Kind::Choice, 0, "", "", &c)?;
+        answers.choice(&moving, &mut |c: &String| {
+            session.keep(&link, Kind::Choice, 0, "", "", c)
+        })?;
     }
     if !progress.commented {
-        let c = answers.comment()?;
-        session.keep(&link, Kind::Comment, 0, "", "", &c)?;
+        answers.comment(&mut |c: &String| session.keep(&link, Kind::Comment, 0, "", "", c))?;
     }
     // Back to the design the session began with.
     link.switch(&targets(Shaping::Start, &joints, &start, None))?;

@@ -25,16 +25,38 @@ pub struct McapFile {
 }
 
 impl McapFile {
-    /// Create `path` and register the channels for `joints` (names in configuration order), then
-    /// write the effective configuration on `/config`.
+    /// Create `path`, which must not exist yet (two daemons on one directory never open each
+    /// other's file), and register the channels for `joints` (names in configuration order),
+    /// then write the effective configuration on `/config`. A file that cannot be set up (a
+    /// full disk) is removed again: no empty file is left behind. [`Created::Exists`] when the
+    /// name is taken.
     pub fn create(
         path: &Path,
         joints: &[String],
         config_json: &serde_json::Value,
         t_ns: u64,
+    ) -> anyhow::Result<Created> {
+        let file = match File::create_new(path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => return Ok(Created::Exists),
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
+        };
+        match Self::set_up(file, path, joints, config_json, t_ns) {
+            Ok(f) => Ok(Created::File(f)),
+            Err(e) => {
+                let _ = std::fs::remove_file(path);
+                Err(e)
+            }
+        }
+    }
+
+    fn set_up(
+        file: File,
+        path: &Path,
+        joints: &[String],
+        config_json: &serde_json::Value,
+        t_ns: u64,
     ) -> anyhow::Result<Self> {
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         // Taken before anything is written: until then a recovery finds the file empty and
         // leaves it alone.
         let locked = thirdarm_log::lock::try_lock_exclusive(&file)
@@ -85,6 +107,14 @@ impl McapFile {
     }
 }
 
+/// What [`McapFile::create`] made.
+pub enum Created {
+    /// The new log, open and locked.
+    File(McapFile),
+    /// A file of that name exists already.
+    Exists,
+}
+
 /// The file end of a log: buffered, counting the bytes that reach the file, for rotation by size.
 pub struct FileSink {
     inner: BufWriter<File>,
@@ -105,5 +135,28 @@ impl Write for FileSink {
 impl Seek for FileSink {
     fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
         self.inner.seek(pos)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A name another writer has is left alone, its bytes untouched: `create` never truncates.
+    #[test]
+    fn a_taken_name_is_never_truncated() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("thirdarm-x.mcap");
+        std::fs::write(&path, b"another daemon's log").unwrap();
+        let made = McapFile::create(&path, &["shoulder".into()], &serde_json::json!({}), 0);
+        assert!(matches!(made, Ok(Created::Exists)));
+        assert_eq!(std::fs::read(&path).unwrap(), b"another daemon's log");
+        let fresh = dir.path().join("thirdarm-y.mcap");
+        let Ok(Created::File(f)) =
+            McapFile::create(&fresh, &["shoulder".into()], &serde_json::json!({}), 0)
+        else {
+            panic!("a new name is created");
+        };
+        assert!(f.finish().unwrap().exists());
     }
 }

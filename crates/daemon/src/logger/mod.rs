@@ -3,9 +3,12 @@
 //! Two inputs: a wait-free SPSC queue of `Copy` records from the control thread (which must never
 //! block or allocate), and a bounded channel for the other threads (OSC, tracing). A full queue
 //! drops and counts; the count is in `/stats` as `log_dropped`. Chunks are closed every
-//! `flush_ms`, so a SIGKILL loses at most that much; `finish` writes the summary. When the disk is
-//! full or the directory unwritable the logger says so once (event, OSC error, stderr), drops what
-//! comes, and tries a new file every [`RETRY_AFTER`]; control is never held up by it.
+//! `flush_ms`, so a SIGKILL loses at most that much; `finish` writes the summary. Each file is
+//! created new (never over another's) and locked before anything is written. When the disk is
+//! full or the directory unwritable the logger says so once (event, OSC error, stderr), finishes
+//! the file it had where it still can, counts what it cannot write (in `log_dropped` too), and
+//! tries a new file every [`RETRY_AFTER`], leaving no empty file of a try that failed; once one
+//! opens it says so, with how much was lost. Control is never held up by it.
 //!
 //! At start, once its own file is open (and locked), the logger recovers on a thread of its own
 //! every unfinished `*.mcap` in its directory that no running writer holds: a crashed run's file
@@ -27,11 +30,15 @@ use thirdarm_log::{
 };
 
 use crate::control::event::{BusState, RtEvent};
-pub use file::{FileSink, McapFile};
+pub use file::{Created, FileSink, McapFile};
 use record::RtRecord;
 
 /// How long the logger waits before trying a new file after a write error.
 pub const RETRY_AFTER: Duration = Duration::from_secs(5);
+
+/// How many names (`_2`, `_3`, ...) a file may take when runs of the same second share a
+/// directory.
+const MAX_SUFFIX: u32 = 100;
 
 /// Capacity of the channel from the non-real-time threads.
 const CHANNEL_CAPACITY: usize = 16_384;
@@ -211,6 +218,7 @@ impl Logger {
             files: Vec::new(),
             part: 0,
             failed_at: None,
+            lost: 0,
             run_stamp: file_stamp(),
         };
         let (opened_tx, opened_rx) = mpsc::channel();
@@ -282,6 +290,8 @@ struct Worker {
     files: Vec<PathBuf>,
     part: u32,
     failed_at: Option<Instant>,
+    /// Records that found no file to go to since logging stopped.
+    lost: u64,
     run_stamp: String,
 }
 
@@ -304,7 +314,7 @@ impl Worker {
             }
             if last_flush.elapsed() >= flush_every {
                 last_flush = Instant::now();
-                self.with_file(|f| f.flush());
+                self.with_file(McapFile::flush);
                 self.rotate_if_big();
             }
             if self.file.is_none() && self.failed_at.is_some_and(|t| t.elapsed() >= RETRY_AFTER) {
@@ -338,29 +348,39 @@ impl Worker {
         } else {
             format!("thirdarm-{}-{}.mcap", self.run_stamp, self.part)
         };
-        let mut path = self.cfg.dir.join(&name);
-        // Two runs started in the same second must not overwrite each other.
-        let mut n = 1;
-        while path.exists() {
-            n += 1;
-            path = self
-                .cfg
-                .dir
-                .join(name.replace(".mcap", &format!("_{n}.mcap")));
+        // Two runs started in the same second take different names: the file is created new, so
+        // the first to create a name has it.
+        let mut created = None;
+        for n in 1..=MAX_SUFFIX {
+            let path = if n == 1 {
+                self.cfg.dir.join(&name)
+            } else {
+                self.cfg
+                    .dir
+                    .join(name.replace(".mcap", &format!("_{n}.mcap")))
+            };
+            let made = McapFile::create(
+                &path,
+                &self.cfg.joints,
+                &self.cfg.config_json,
+                crate::rt::unix_ns(),
+            );
+            match made {
+                Ok(Created::Exists) => continue,
+                Ok(Created::File(f)) => created = Some(Ok((path, f))),
+                Err(e) => created = Some(Err(e)),
+            }
+            break;
         }
-        match McapFile::create(
-            &path,
-            &self.cfg.joints,
-            &self.cfg.config_json,
-            crate::rt::unix_ns(),
-        ) {
-            Ok(f) => {
+        match created {
+            Some(Ok((path, f))) => {
                 if let Ok(mut g) = self.failure.lock() {
                     *g = None;
                 }
                 if self.failed_at.take().is_some() {
+                    let lost = std::mem::take(&mut self.lost);
                     (self.notify)(Notice::Error(&format!(
-                        "logging resumed in {}",
+                        "logging resumed in {}; {lost} records could not be written meanwhile",
                         path.display()
                     )));
                 }
@@ -370,7 +390,12 @@ impl Worker {
                 }
                 self.file = Some(f);
             }
-            Err(e) => self.fail(e),
+            Some(Err(e)) => self.fail(e),
+            None => self.fail(anyhow::anyhow!(
+                "{} names like {name} are taken in {}",
+                MAX_SUFFIX,
+                self.cfg.dir.display()
+            )),
         }
     }
 
@@ -400,7 +425,11 @@ impl Worker {
     fn fail(&mut self, e: anyhow::Error) {
         let first = self.failed_at.is_none();
         self.failed_at = Some(Instant::now());
-        self.file = None;
+        // Finished where it still can be (a summary fits in what a full disk frees on a delete);
+        // else left for the next run's recovery, up to its last flushed chunk.
+        if let Some(f) = self.file.take() {
+            let _ = f.finish();
+        }
         if let Ok(mut g) = self.current.lock() {
             *g = None;
         }
@@ -416,18 +445,24 @@ impl Worker {
         }
     }
 
-    fn with_file(&mut self, op: impl FnOnce(&mut McapFile) -> anyhow::Result<()>) {
-        // Without a file (logging stopped) the record is lost; the failure was reported.
-        if let Some(f) = self.file.as_mut() {
-            if let Err(e) = op(f) {
-                self.fail(e);
-            }
+    /// Run `op` on the open file, if any; whether there was one.
+    fn with_file(&mut self, op: impl FnOnce(&mut McapFile) -> anyhow::Result<()>) -> bool {
+        let Some(f) = self.file.as_mut() else {
+            return false;
+        };
+        if let Err(e) = op(f) {
+            self.fail(e);
         }
+        true
     }
 
-    /// Write one message to the open file, if any.
+    /// Write one message to the open file. Without one (logging stopped) the record is lost
+    /// and counted; the failure was reported.
     fn write(&mut self, op: impl FnOnce(&mut LogWriter<FileSink>) -> Result<(), WriteError>) {
-        self.with_file(|f| Ok(op(f.writer())?));
+        if !self.with_file(|f| Ok(op(f.writer())?)) {
+            self.lost += 1;
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     fn rt_record(&mut self, r: RtRecord) {
