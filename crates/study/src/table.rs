@@ -132,7 +132,7 @@ pub fn parse(text: &str) -> Result<Vec<Row>, String> {
 /// The length of `text` up to the end of its last complete record (its newline included): what a
 /// table cut short by a crash keeps, once the torn record after it is cut away.
 pub fn complete_len(text: &str) -> usize {
-    records(text).iter().filter_map(|r| r.2).last().unwrap_or(0)
+    records(text).iter().rev().find_map(|r| r.2).unwrap_or(0)
 }
 
 /// The CSV records of `text`: (line of its start, fields, the byte just past the newline that

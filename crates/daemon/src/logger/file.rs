@@ -42,7 +42,7 @@ impl McapFile {
             Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
         };
         match Self::set_up(file, path, joints, config_json, t_ns) {
-            Ok(f) => Ok(Created::File(f)),
+            Ok(f) => Ok(Created::File(Box::new(f))),
             Err(e) => {
                 let _ = std::fs::remove_file(path);
                 Err(e)
@@ -110,7 +110,7 @@ impl McapFile {
 /// What [`McapFile::create`] made.
 pub enum Created {
     /// The new log, open and locked.
-    File(McapFile),
+    File(Box<McapFile>),
     /// A file of that name exists already.
     Exists,
 }

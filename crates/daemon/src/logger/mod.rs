@@ -367,7 +367,7 @@ impl Worker {
             );
             match made {
                 Ok(Created::Exists) => continue,
-                Ok(Created::File(f)) => created = Some(Ok((path, f))),
+                Ok(Created::File(f)) => created = Some(Ok((path, *f))),
                 Err(e) => created = Some(Err(e)),
             }
             break;
