@@ -214,6 +214,13 @@ fn repair(path: &Path) -> anyhow::Result<Option<usize>> {
     Ok(Some(bytes.len() - keep))
 }
 
+/// A seed from the clock, for a random order whose protocol names none (it is recorded).
+fn clock_seed() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -295,11 +302,4 @@ mod tests {
             assert_eq!(dir.enrol("s2", &protocol).unwrap(), second, "cut at {cut}");
         }
     }
-}
-
-/// A seed from the clock, for a random order whose protocol names none (it is recorded).
-fn clock_seed() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }
