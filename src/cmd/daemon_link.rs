@@ -386,6 +386,29 @@ pub fn newest_log(dir: &Path) -> Result<PathBuf, CmdError> {
         })
 }
 
+/// How long past its `log.flush_ms` a running daemon's log is waited for: the logger's loop
+/// and the disk.
+const FLUSH_MARGIN: Duration = Duration::from_millis(300);
+
+/// The running daemon's log in `dir` (the newest file), once it holds everything sent so far:
+/// after the daemon's own `log.flush_ms`, read from the `/config` at the log's start.
+pub fn flushed_log(dir: &Path) -> Result<PathBuf, CmdError> {
+    let log = newest_log(dir)?;
+    let bytes = std::fs::read(&log)
+        .map_err(|e| CmdError::Failed(anyhow::anyhow!("cannot read {}: {e}", log.display())))?;
+    let flush_ms = thirdarm_report::read(&bytes)
+        .ok()
+        .and_then(|run| run.config?["log"]["flush_ms"].as_u64())
+        .ok_or_else(|| {
+            CmdError::Failed(anyhow::anyhow!(
+                "{}: no /config with log.flush_ms: is this a thirdarm log?",
+                log.display()
+            ))
+        })?;
+    std::thread::sleep(Duration::from_millis(flush_ms) + FLUSH_MARGIN);
+    Ok(log)
+}
+
 /// Send one OSC message from `socket` to `to`.
 pub fn send_to(
     socket: &UdpSocket,

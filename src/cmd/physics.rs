@@ -95,7 +95,7 @@ pub struct Args {
 /// One shoulder move out, as the log shows it.
 #[derive(Debug, Clone, Serialize)]
 pub struct Measured {
-    /// The design in effect (`zvd 11.17/0.105`, `off`).
+    /// The design in effect (`zvd 11.17/0.1 scheduled`, `off (zvd 9.62/0.1)`).
     pub design: String,
     /// The link's residual vibration, RMS about its level over the window after the shaped
     /// command's end (rad): the larger of the moves out and back.
@@ -188,7 +188,7 @@ pub fn run(args: Args) -> CmdResult {
     }
     let log = match &args.log {
         Some(log) => log.clone(),
-        None => drive_daemon(&args, &cfg, fixed, &notes)?,
+        None => drive_daemon(&args, fixed, &notes)?,
     };
     let bytes = std::fs::read(&log)
         .map_err(|e| CmdError::Failed(anyhow::anyhow!("cannot read {}: {e}", log.display())))?;
@@ -208,7 +208,6 @@ pub fn run(args: Args) -> CmdResult {
 /// Start or reach the daemon, drive it through the check, and return its log.
 fn drive_daemon(
     args: &Args,
-    cfg: &Config,
     fixed: (ShaperType, f32, f32),
     notes: &[i64],
 ) -> Result<PathBuf, CmdError> {
@@ -231,12 +230,8 @@ fn drive_daemon(
             link.stop()?;
             Ok(log)
         }
-        None => {
-            // The running daemon's log holds everything up to its last flush.
-            let flush = Duration::from_millis(u64::from(cfg.log.flush_ms));
-            std::thread::sleep(flush + Duration::from_millis(500));
-            crate::cmd::daemon_link::newest_log(&args.log_dir)
-        }
+        // The running daemon's log holds everything up to its last flush.
+        None => crate::cmd::daemon_link::flushed_log(&args.log_dir),
     }
 }
 
@@ -354,20 +349,18 @@ fn drive(
     Ok(())
 }
 
-/// The design a move ran: its label and duration (s).
+/// The design a move ran: its label (as `thirdarm report` shows it) and duration (s).
 fn design(m: &Move) -> (String, f64) {
     let s = &m.shaping;
-    match (&s.shaper, s.wn, s.zeta) {
-        (Some(t), Some(wn), Some(zeta)) if s.enabled => {
-            let duration = t
-                .parse::<ShaperType>()
-                .ok()
-                .and_then(|k| k.design_with_tolerance(wn, zeta, shaper::DEFAULT_VTOL).ok())
-                .map_or(f64::NAN, |i| i.duration());
-            (format!("{t} {wn:.2}/{zeta:.3}"), duration)
-        }
-        _ => ("off".into(), 0.0),
-    }
+    let duration = match (&s.shaper, s.wn, s.zeta) {
+        (Some(t), Some(wn), Some(zeta)) if s.enabled => t
+            .parse::<ShaperType>()
+            .ok()
+            .and_then(|k| k.design_with_tolerance(wn, zeta, shaper::DEFAULT_VTOL).ok())
+            .map_or(f64::NAN, |i| i.duration()),
+        _ => 0.0,
+    };
+    (s.label(), duration)
 }
 
 /// The figures of the check from the run's report.

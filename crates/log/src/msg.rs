@@ -195,6 +195,10 @@ pub enum EventMsg {
         wn: f64,
         /// Design damping ratio.
         zeta: f64,
+        /// Designed by the joint's pose schedule, not by a command (false in logs from before
+        /// it was recorded).
+        #[serde(default)]
+        scheduled: bool,
     },
     /// The experimental condition label changed (`/arm/condition`).
     Condition {
@@ -475,6 +479,7 @@ mod tests {
                 shaper: "zvd".into(),
                 wn: 9.62,
                 zeta: 0.1,
+                scheduled: true,
             },
             EventMsg::Condition {
                 label: "shaped".into(),
@@ -778,7 +783,7 @@ mod tests {
             ("move", &["from", "joint", "kind", "to", "velocity"]),
             (
                 "shaper_change",
-                &["enabled", "joint", "kind", "shaper", "wn", "zeta"],
+                &["enabled", "joint", "kind", "scheduled", "shaper", "wn", "zeta"],
             ),
             ("condition", &["kind", "label"]),
             ("note_scheduled", &["due", "kind", "note", "velocity"]),

@@ -75,15 +75,28 @@ pub struct Shaping {
     pub wn: Option<f64>,
     /// Its design damping ratio.
     pub zeta: Option<f64>,
+    /// Designed by the joint's pose schedule (its wn and zeta those of the pose then).
+    pub scheduled: bool,
 }
 
 impl Shaping {
-    /// How a table shows it: `zvd 9.62/0.1`, `off (zvd 9.62/0.1)` or `none`.
+    /// How a table shows it, the numbers as a user writes them: `zvd 9.62/0.1`,
+    /// `zvd 11.17/0.1 scheduled`, `off (zvd 9.62/0.1)` or `none`.
     pub fn label(&self) -> String {
-        match (&self.shaper, self.wn, self.zeta) {
-            (Some(t), Some(wn), Some(zeta)) if self.enabled => format!("{t} {wn}/{zeta}"),
-            (Some(t), Some(wn), Some(zeta)) => format!("off ({t} {wn}/{zeta})"),
-            _ => "none".into(),
+        let Some(((t, wn), zeta)) = self.shaper.as_ref().zip(self.wn).zip(self.zeta) else {
+            return "none".into();
+        };
+        let design = format!(
+            "{} {}/{}{}",
+            t,
+            short(wn),
+            short(zeta),
+            if self.scheduled { " scheduled" } else { "" }
+        );
+        if self.enabled {
+            design
+        } else {
+            format!("off ({design})")
         }
     }
 
@@ -92,7 +105,23 @@ impl Shaping {
         shaper: None,
         wn: None,
         zeta: None,
+        scheduled: false,
     };
+}
+
+/// `x` to four significant digits, without trailing zeros: 9.62, 0.1, 11.17, 0.1053 (an `f32`
+/// widened, 9.619999885559082, prints as the 9.62 it was written as).
+pub fn short(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return x.to_string();
+    }
+    let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
+    let s = format!("{x:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        s
+    }
 }
 
 /// The residual vibration of the link after a move.
@@ -210,6 +239,7 @@ pub fn shaping_at(run: &Run, joint: &str, t: f64) -> Shaping {
             shaper: s["type"].as_str().map(str::to_string),
             wn: s["wn"].as_f64(),
             zeta: s["zeta"].as_f64(),
+            scheduled: s["schedule"].is_object(),
         });
     run.events
         .iter()
@@ -221,11 +251,13 @@ pub fn shaping_at(run: &Run, joint: &str, t: f64) -> Shaping {
                 shaper,
                 wn,
                 zeta,
+                scheduled,
             } if j == joint => Shaping {
                 enabled: *enabled && shaper != "none",
                 shaper: (shaper != "none").then(|| shaper.clone()),
                 wn: Some(*wn),
                 zeta: Some(*zeta),
+                scheduled: *scheduled,
             },
             _ => now,
         })
@@ -241,4 +273,32 @@ fn condition_at(run: &Run, t: f64) -> Option<String> {
             _ => None,
         })
         .last()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn designs_are_labelled_as_a_user_writes_them() {
+        let s = |wn: f64, zeta: f64, scheduled, enabled| Shaping {
+            enabled,
+            shaper: Some("zvd".into()),
+            wn: Some(wn),
+            zeta: Some(zeta),
+            scheduled,
+        };
+        assert_eq!(s(9.62, 0.1, false, true).label(), "zvd 9.62/0.1");
+        let widened = (f64::from(9.62f32), f64::from(0.1f32));
+        assert_eq!(s(widened.0, widened.1, false, true).label(), "zvd 9.62/0.1");
+        assert_eq!(
+            s(11.172042009264448, 0.1, true, true).label(),
+            "zvd 11.17/0.1 scheduled"
+        );
+        assert_eq!(s(9.62, 0.1, false, false).label(), "off (zvd 9.62/0.1)");
+        assert_eq!(Shaping::NONE.label(), "none");
+        assert_eq!(short(0.1053), "0.1053");
+        assert_eq!(short(120.0), "120");
+        assert_eq!(short(0.0), "0");
+    }
 }

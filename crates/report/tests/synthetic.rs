@@ -166,6 +166,7 @@ fn a_shaper_switched_off_is_the_move_s_condition() {
         shaper: "zvd".into(),
         wn: 9.62,
         zeta: 0.1,
+        scheduled: false,
     };
     w.event(ns(500), ns(500), &off).unwrap();
     let m = EventMsg::Move {

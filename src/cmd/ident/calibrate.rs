@@ -193,11 +193,13 @@ pub fn run(a: &CalibrateArgs) -> Result<PathBuf, CmdError> {
     )?;
     send(&socket, daemon, "/arm/home", vec![])?;
     match sim {
-        Some(s) => s.stop(),
+        Some(s) => {
+            s.stop();
+            crate::cmd::daemon_link::newest_log(&a.log_dir)
+        }
         // The running daemon's log holds everything up to its last flush (log.flush_ms).
-        None => wait(1.5),
+        None => crate::cmd::daemon_link::flushed_log(&a.log_dir),
     }
-    crate::cmd::daemon_link::newest_log(&a.log_dir)
 }
 
 impl CalibrateArgs {

@@ -457,6 +457,7 @@ impl ControlCore {
                     shaper: kind.name(),
                     wn: j.design.wn,
                     zeta: j.design.zeta,
+                    scheduled: j.following && j.schedule.is_some(),
                 });
             }
         }
@@ -502,7 +503,7 @@ impl ControlCore {
         let done = kind
             .design_with_tolerance(wn, zeta, j.vtol)
             .map_err(|_| Fault::ShaperRefused)
-            .and_then(|impulses| self.install(i, kind, wn, zeta, impulses, emit));
+            .and_then(|impulses| self.install(i, (kind, wn, zeta, true), impulses, emit));
         if let Err(fault) = done {
             emit(RtEvent::Fault {
                 joint: Some(i as JointIx),
@@ -521,14 +522,12 @@ impl ControlCore {
         }
     }
 
-    /// Run `impulses` (designed for `kind` at `wn`, `zeta`) on joint `i` from the next tick,
-    /// without a jump, and report the change.
+    /// Run `impulses` (designed for `kind` at `wn`, `zeta`, by the pose schedule or not) on joint
+    /// `i` from the next tick, without a jump, and report the change.
     fn install(
         &mut self,
         i: usize,
-        kind: ShaperType,
-        wn: f64,
-        zeta: f64,
+        (kind, wn, zeta, scheduled): (ShaperType, f64, f64, bool),
         impulses: Impulses,
         emit: &mut dyn FnMut(RtEvent),
     ) -> Result<(), Fault> {
@@ -550,6 +549,7 @@ impl ControlCore {
             shaper: kind.name(),
             wn,
             zeta,
+            scheduled,
         });
         Ok(())
     }
@@ -574,7 +574,7 @@ impl ControlCore {
                 (wn, zeta, impulses)
             }
         };
-        self.install(i, d.kind(), wn, zeta, impulses, emit)?;
+        self.install(i, (d.kind(), wn, zeta, false), impulses, emit)?;
         self.joints[i].following = false;
         Ok(())
     }

@@ -31,6 +31,8 @@ pub enum RtEvent {
         wn: f64,
         /// Design damping ratio.
         zeta: f64,
+        /// Designed by the joint's pose schedule (not by a command).
+        scheduled: bool,
     },
     /// A note was scheduled to land at `due_unix_ns`.
     NoteScheduled {

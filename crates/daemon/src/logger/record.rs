@@ -125,12 +125,14 @@ pub fn event_msg(event: RtEvent, joints: &[String]) -> EventMsg {
             shaper,
             wn,
             zeta,
+            scheduled,
         } => EventMsg::ShaperChange {
             joint: name(joint),
             enabled,
             shaper: shaper.into(),
             wn,
             zeta,
+            scheduled,
         },
         RtEvent::NoteScheduled {
             note,

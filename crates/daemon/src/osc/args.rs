@@ -24,10 +24,17 @@ pub fn arity(
     }
 }
 
-/// Argument `i` as a finite float.
+/// A 32-bit float as the sender wrote it: the shortest decimal that is this `f32`, read as an
+/// `f64`. Max and Pd send `9.62` as the `f32` nearest to it, 9.619999885559082 widened, which
+/// would design a shaper at and log a number nobody wrote.
+pub fn as_written(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(f64::from(v))
+}
+
+/// Argument `i` as a finite float (an `f32` as written: [`as_written`]).
 pub fn float(args: &[OscType], i: usize, what: &str) -> Result<f64, String> {
     let v = match &args[i] {
-        OscType::Float(v) => f64::from(*v),
+        OscType::Float(v) => as_written(*v),
         OscType::Double(v) => *v,
         OscType::Int(v) => f64::from(*v),
         OscType::Long(v) => *v as f64,
@@ -132,7 +139,7 @@ fn one(a: &OscType) -> Value {
     match a {
         OscType::Int(v) => json!(v),
         OscType::Long(v) => json!(v),
-        OscType::Float(v) => number(f64::from(*v)),
+        OscType::Float(v) => number(as_written(*v)),
         OscType::Double(v) => number(*v),
         OscType::String(s) => json!(s),
         OscType::Blob(b) => json!(format!("<blob of {} bytes>", b.len())),
@@ -154,6 +161,20 @@ fn one(a: &OscType) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_float_is_read_as_the_sender_wrote_it() {
+        assert_eq!(as_written(9.62), 9.62);
+        assert_eq!(as_written(0.1), 0.1);
+        assert_eq!(as_written(1.2), 1.2);
+        assert_eq!(as_written(-0.35), -0.35);
+        assert_ne!(f64::from(9.62f32), 9.62, "widened, it would not be");
+        // Every f32 comes back as itself.
+        for v in [f32::MIN_POSITIVE, 1e-30, 3.4e38, 123.456, f32::EPSILON] {
+            assert_eq!(as_written(v) as f32, v);
+        }
+        assert_eq!(float(&[OscType::Float(9.62)], 0, "wn"), Ok(9.62));
+    }
 
     #[test]
     fn numbers_convert_where_unambiguous() {
