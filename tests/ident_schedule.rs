@@ -1,7 +1,8 @@
 //! `thirdarm ident calibrate --sim`, end to end: identification moves at five elbow poses on the
 //! simulated arm whose mount follows the elbow, fitted into a schedule that recovers the simulated
-//! mode at every pose (within 1 %) and over the elbow's range (within 2 %); and on the same arm
-//! with a fixed mount, no pose dependence is reported.
+//! mode at every pose and over the elbow's range within 0.15 % (measured: about 0.07 % low, the
+//! servo's compliance in series with the mount) and its coupling within 0.001; and on the same
+//! arm with a fixed mount, no pose dependence is reported.
 
 mod common;
 
@@ -51,7 +52,7 @@ fn calibration_recovers_the_simulated_schedule() {
             truth(q),
             100.0 * off
         );
-        assert!(off.abs() < 0.01, "elbow {q}: {wn} vs {}", truth(q));
+        assert!(off.abs() < 0.0015, "elbow {q}: {wn} vs {}", truth(q));
     }
     let m = &fit["model"];
     let (wn0, coupling) = (m["wn0"].as_f64().unwrap(), m["coupling"].as_f64().unwrap());
@@ -59,6 +60,7 @@ fn calibration_recovers_the_simulated_schedule() {
         "fitted wn0 {wn0:.4}, coupling {coupling:.4} (simulated {:.4})",
         links.coupling()
     );
+    assert!((coupling - links.coupling()).abs() < 0.001, "{coupling}");
     let worst = (0..=30)
         .map(|i| -1.5 + 0.1 * i as f64)
         .map(|q| {
@@ -70,7 +72,7 @@ fn calibration_recovers_the_simulated_schedule() {
         "model vs simulation over the elbow's range: within {:.3} %",
         100.0 * worst
     );
-    assert!(worst < 0.02, "{worst}");
+    assert!(worst < 0.0015, "{worst}");
     // The recommendation beats the seed paper's 0.656 s at <= 1 %.
     let best = fit["candidates"]
         .as_array()

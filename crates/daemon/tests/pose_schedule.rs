@@ -239,6 +239,7 @@ fn the_shortest_scheduled_design_within_one_percent() {
         POSES.map(|(elbow, to)| at_pose(&mut arm, elbow, to)[2])
     };
     let mut passing = Vec::new();
+    let mut worst_of = Vec::new();
     eprintln!("type   duration at 9.62 rad/s   worst scheduled residual");
     for kind in [
         ShaperType::Zv,
@@ -267,6 +268,7 @@ fn the_shortest_scheduled_design_within_one_percent() {
             kind.name(),
             100.0 * worst
         );
+        worst_of.push((kind, worst));
         if worst <= 0.01 {
             passing.push((duration, kind));
         }
@@ -274,5 +276,23 @@ fn the_shortest_scheduled_design_within_one_percent() {
     passing.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (duration, kind) = passing.first().copied().expect("ZVD passes");
     eprintln!("shortest within 1 %: {} ({duration:.4} s)", kind.name());
-    assert!(duration <= ShaperType::Zvd.design(9.62, 0.1).unwrap().duration());
+    // What docs/design.md says of it: MZV, 0.492 s, is the shortest within 1 %; ZV and UM-ZV
+    // leave more (about 1.3 % and 3.4 %); MZV and ZVD about 0.8 % and 0.5 %.
+    assert_eq!(kind, ShaperType::Mzv);
+    assert!((duration - 0.492).abs() < 5e-4, "{duration}");
+    for (kind, near) in [
+        (ShaperType::Zv, 0.0132),
+        (ShaperType::UmZv, 0.0335),
+        (ShaperType::Mzv, 0.0079),
+        (ShaperType::Zvd, 0.0049),
+    ] {
+        let worst = worst_of.iter().find(|w| w.0 == kind).unwrap().1;
+        assert!(
+            (worst / near - 1.0).abs() < 0.1,
+            "{}: {:.3} %, docs say {:.2} %",
+            kind.name(),
+            100.0 * worst,
+            100.0 * near
+        );
+    }
 }
