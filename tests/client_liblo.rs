@@ -122,8 +122,12 @@ fn the_oscsend_session_and_timetagged_bundles() {
             .map(|c| c.log_time as f64 * 1e-9)
             .find(|&t| t > contact - 0.01)
             .unwrap_or_else(|| panic!("note {note}: no contact on /sim/contact"));
+        // Within 5 ms: the virtual-clock tests hold the exact bound; here the simulated servos
+        // see each request through the pty's receive worker, which runs at ordinary priority
+        // and a loaded machine can hold for milliseconds, so a reading's state is that much
+        // newer than its request (on hardware the wire does not wait).
         assert!(
-            (truth - contact).abs() < 0.002,
+            (truth - contact).abs() < 0.005,
             "note {note}: the daemon's contact {contact} vs the simulator's {truth}"
         );
         let landed = truth - *tag as f64 * 1e-9;

@@ -8,7 +8,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use dynamixel::packet::MAX_ID;
-use dynamixel::sim::{LineNoise, PtySim, SimServoConfig};
+use dynamixel::sim::{LineNoise, PtySim, SimServoConfig, SERVER_THREAD};
+use thirdarm_daemon::daemon::SIM_PRIORITY;
 
 use crate::cli::{CmdError, CmdResult};
 
@@ -44,6 +45,10 @@ pub struct Args {
     /// The line is noisy for this many seconds only, then clean (how a daemon recovers).
     #[arg(long, value_name = "S")]
     noise_for: Option<f64>,
+    /// Answer at ordinary priority instead of SCHED_FIFO (when allowed, the servos' thread runs
+    /// SCHED_FIFO so that, like hardware, they answer on time on a busy machine).
+    #[arg(long)]
+    no_realtime: bool,
 }
 
 impl Args {
@@ -125,12 +130,19 @@ pub fn run(args: Args) -> CmdResult {
     let handle = PtySim::spawn(&args.link, servos, baud, Vec::new())
         .map_err(|e| anyhow::anyhow!("cannot serve a pty at {}: {e}", args.link.display()))?;
     handle.with_bus(|b| b.set_line_noise(noise, args.noise_seed));
+    let realtime = !args.no_realtime
+        && thirdarm_daemon::rt::raise_threads_named(SERVER_THREAD, SIM_PRIORITY) > 0;
     let list: Vec<String> = ids.iter().map(u8::to_string).collect();
     println!("{}", handle.path().display());
     eprintln!(
-        "serving {} simulated MX-64(2.0) (ids {}) at {baud} baud; SIGINT or SIGTERM stops",
+        "serving {} simulated MX-64(2.0) (ids {}) at {baud} baud{}; SIGINT or SIGTERM stops",
         ids.len(),
-        list.join(",")
+        list.join(","),
+        if realtime {
+            format!(", SCHED_FIFO priority {SIM_PRIORITY}")
+        } else {
+            String::new()
+        }
     );
     if noise != LineNoise::default() {
         eprintln!(

@@ -35,6 +35,10 @@ pub const RECORD_QUEUE: usize = 1 << 16;
 pub const SIM_REPLY_ALLOWANCE: Duration = Duration::from_millis(3);
 /// SCHED_FIFO priority the control thread asks for.
 pub const RT_PRIORITY: i32 = 80;
+/// SCHED_FIFO priority of the simulated servos' thread (here and under `thirdarm sim`): like
+/// hardware, they answer on time whatever else the machine does, below the control and bus
+/// threads.
+pub const SIM_PRIORITY: i32 = RT_PRIORITY - 10;
 
 /// How to start.
 #[derive(Debug, Clone, Default)]
@@ -138,8 +142,7 @@ impl Daemon {
             let arm = simarm::spawn(&cfg, &link, Some(logger.sender()))
                 .with_context(|| format!("cannot start the simulated arm at {}", link.display()))?;
             if !opts.no_realtime {
-                // Like hardware, the simulated servos answer on time whatever else the machine does.
-                crate::rt::raise_threads_named(simarm::SERVER_THREAD, RT_PRIORITY - 10);
+                crate::rt::raise_threads_named(dynamixel::sim::SERVER_THREAD, SIM_PRIORITY);
             }
             (Some(arm), link)
         } else {

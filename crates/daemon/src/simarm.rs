@@ -42,8 +42,6 @@ use pose::Pose;
 /// ringing is 0.016 N·m, about 3 units (3.36 mA) of present current, and the horn sways by under
 /// a tick.
 pub const LINK_INERTIA: f64 = 5e-4;
-/// Name of the simulator's serving thread (given by the `dynamixel` crate).
-pub const SERVER_THREAD: &str = "dxl-pty-sim";
 /// Rate of the simulated IMU, Hz.
 pub const IMU_HZ: f64 = 500.0;
 /// One IMU period in simulated ns.

@@ -29,7 +29,8 @@ pub trait Port {
 
     /// Wait until bytes arrive or `deadline` passes: `Ok(n)` with `n > 0` bytes read into
     /// `buf`, `Ok(0)` once the deadline has passed with nothing (a timeout is no error), `Err`
-    /// when the link is gone.
+    /// when the link is gone. Called after the deadline, it still returns what has arrived: a
+    /// reply on time is not late because the caller was.
     fn read(&mut self, buf: &mut [u8], deadline: Self::Instant) -> io::Result<usize>;
 
     /// The bytes that have arrived already, without waiting: `Ok(0)` when none have. A host

@@ -112,12 +112,11 @@ impl Port for Serial {
 
     fn read(&mut self, buf: &mut [u8], deadline: Instant) -> io::Result<usize> {
         loop {
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(0);
-            }
+            // Past the deadline, one last look without waiting: a reply that came in time is
+            // not late because this thread was (preempted between the write and the read).
+            let left = deadline.saturating_duration_since(Instant::now());
             let r = self.tty().and_then(|t| {
-                t.set_timeout(deadline - now).map_err(io::Error::other)?;
+                t.set_timeout(left).map_err(io::Error::other)?;
                 t.read(buf)
             });
             match r {
@@ -128,7 +127,12 @@ impl Port for Serial {
                 Ok(n) => return Ok(n),
                 Err(e)
                     if e.kind() == io::ErrorKind::TimedOut
-                        || e.kind() == io::ErrorKind::Interrupted => {}
+                        || e.kind() == io::ErrorKind::Interrupted =>
+                {
+                    if left.is_zero() {
+                        return Ok(0);
+                    }
+                }
                 Err(e) => return self.closing(Err(e)),
             }
         }

@@ -102,6 +102,11 @@ fn a_silent_servo_costs_dynamixel2_the_next_servo_and_us_nothing_else() {
     sim.set_silent(2, true);
 
     let mut ours = Bus::open(&link, 1_000_000).unwrap();
+    // The simulator answers from an ordinary thread, which a loaded test machine can hold for
+    // tens of milliseconds: the allowance a slow USB adapter would get.
+    let mut timing = ours.timing();
+    timing.usb_allowance = Duration::from_millis(100);
+    ours.set_timing(timing);
     let r = ours.sync_read(mx64::PRESENT_POSITION, &[1, 2, 3]).unwrap();
     assert_eq!(r[0], Ok(2048));
     assert!(matches!(r[1], Err(ReplyError::Timeout(_))), "{r:?}");

@@ -499,7 +499,7 @@ impl Port for SimBus {
     fn read(&mut self, buf: &mut [u8], deadline: Duration) -> io::Result<usize> {
         self.link_up()?;
         match self.to_host.front_mut() {
-            Some((at, bytes)) if *at <= deadline => {
+            Some((at, bytes)) if *at <= deadline.max(self.now) => {
                 let at = *at;
                 let n = bytes.len().min(buf.len());
                 buf[..n].copy_from_slice(&bytes[..n]);
@@ -722,5 +722,27 @@ mod tests {
         bus.set_line_noise(LineNoise::default(), 7);
         bus.reset_receiver();
         assert!(!bus.transact(&ping[..len]).is_empty(), "clean again");
+    }
+
+    /// A host that looks only after the deadline (it was preempted) reads what has arrived by
+    /// then, as a serial port's last look does, and waits for nothing more.
+    #[test]
+    fn a_host_looking_late_reads_what_has_arrived() {
+        let mut bus = SimBus::new(&[super::super::SimServoConfig::mx64(1)], 1_000_000);
+        let mut ping = [0u8; 16];
+        let len = Instruction::Ping.emit(1, &mut ping).unwrap();
+        let mut buf = [0u8; 64];
+        for deadline_us in [5_000, 100] {
+            bus.write_all(&ping[..len]).unwrap();
+            let sent = bus.now();
+            // The reply (factory return delay 500 us, 14 bytes at 1 Mbit/s) is in by 1 ms;
+            // the host looks at 20 ms.
+            let deadline = sent + Duration::from_micros(deadline_us);
+            bus.advance_to(sent + Duration::from_millis(20));
+            assert_eq!(bus.read(&mut buf, deadline).unwrap(), 14, "{deadline_us} us");
+            let now = bus.now();
+            assert_eq!(bus.read(&mut buf, deadline).unwrap(), 0);
+            assert_eq!(bus.now(), now);
+        }
     }
 }

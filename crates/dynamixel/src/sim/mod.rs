@@ -22,7 +22,7 @@ pub use bus::{LineNoise, ScheduledReply, SimBus, SimStats};
 pub use motion::{MotorModel, Profile};
 #[cfg(feature = "pty")]
 #[cfg_attr(docsrs, doc(cfg(feature = "pty")))]
-pub use pty::{PtySim, PtySimHandle};
+pub use pty::{PtySim, PtySimHandle, SERVER_THREAD};
 pub use servo::SimServo;
 #[cfg(feature = "pty")]
 #[cfg_attr(docsrs, doc(cfg(feature = "pty")))]

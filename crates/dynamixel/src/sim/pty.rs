@@ -13,6 +13,10 @@ use std::sync::{mpsc, Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// Name of the thread that answers for the simulated servos, by which a caller that must keep
+/// the simulation on time (like hardware) finds it to raise its priority.
+pub const SERVER_THREAD: &str = "dxl-pty-sim";
+
 /// Where a status packet holds its servo's id: right after the header.
 const STATUS_ID_AT: usize = crate::packet::HEADER.len();
 
@@ -98,7 +102,7 @@ impl PtySim {
         let thread_link = link.clone();
         let (ready, serving) = mpsc::channel();
         let thread = std::thread::Builder::new()
-            .name("dxl-pty-sim".into())
+            .name(SERVER_THREAD.into())
             .spawn({
                 let stalls = Arc::clone(&stalls);
                 move || serve(Some(pty), &thread_link, &thread_bus, &rx, &stalls, ready)
