@@ -18,7 +18,15 @@ fn the_calibration_waits_for_the_running_daemons_flush() {
     assert_ne!(config, BUILTIN_SIM);
     let p = Process::start_in(Some(&config), &logs);
     let out = Command::new(env!("CARGO_BIN_EXE_thirdarm"))
-        .args(["ident", "calibrate", "--poses", "0", "--ring", "1.5", "--json"])
+        .args([
+            "ident",
+            "calibrate",
+            "--poses",
+            "0",
+            "--ring",
+            "1.5",
+            "--json",
+        ])
         .arg("--daemon")
         .arg(p.osc.to_string())
         .arg("--log-dir")

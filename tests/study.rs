@@ -571,7 +571,10 @@ fn a_six_subject_study_runs_unattended_and_summarises_like_scipy() {
         unshaped["residual_rms_pct"].as_f64().unwrap(),
     );
     // docs/design.md, *User study*: about 0.14 % against 13 %, 0.66 s of penalty.
-    assert!(rs <= 0.5 && ru >= 8.0, "shaped residual {rs} % vs unshaped {ru} %");
+    assert!(
+        rs <= 0.5 && ru >= 8.0,
+        "shaped residual {rs} % vs unshaped {ru} %"
+    );
     let penalty = shaped["penalty_s"].as_f64().unwrap();
     assert!((penalty - 0.664).abs() <= 0.02, "{shaped}");
     assert!(

@@ -783,7 +783,15 @@ mod tests {
             ("move", &["from", "joint", "kind", "to", "velocity"]),
             (
                 "shaper_change",
-                &["enabled", "joint", "kind", "scheduled", "shaper", "wn", "zeta"],
+                &[
+                    "enabled",
+                    "joint",
+                    "kind",
+                    "scheduled",
+                    "shaper",
+                    "wn",
+                    "zeta",
+                ],
             ),
             ("condition", &["kind", "label"]),
             ("note_scheduled", &["due", "kind", "note", "velocity"]),

@@ -739,7 +739,11 @@ mod tests {
             // the host looks at 20 ms.
             let deadline = sent + Duration::from_micros(deadline_us);
             bus.advance_to(sent + Duration::from_millis(20));
-            assert_eq!(bus.read(&mut buf, deadline).unwrap(), 14, "{deadline_us} us");
+            assert_eq!(
+                bus.read(&mut buf, deadline).unwrap(),
+                14,
+                "{deadline_us} us"
+            );
             let now = bus.now();
             assert_eq!(bus.read(&mut buf, deadline).unwrap(), 0);
             assert_eq!(bus.now(), now);
