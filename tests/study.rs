@@ -601,13 +601,15 @@ fn a_six_subject_study_runs_unattended_and_summarises_like_scipy() {
     }
 }
 
-/// A table of `n` subjects' comfort in two conditions, for the normal approximation.
+/// A table of `n` subjects' comfort in two conditions, for the normal approximation: many
+/// ties, and W+ far from W- (at n = 40, p about 0.016), so that the variance and its tie
+/// correction show in p.
 fn big_table(n: usize) -> String {
     let mut s = String::from(thirdarm_study::table::HEADER);
     s.push('\n');
     for i in 0..n {
         let a = 1 + (i * 7 + 3) % 5;
-        let b = 1 + (i * 3) % 5;
+        let b = 1 + (3 * i * i + 1) % 5;
         s.push_str(&format!("s{i},rating,1,shaped,comfort,{a},0\n"));
         s.push_str(&format!("s{i},rating,2,unshaped,comfort,{b},0\n"));
         let choice = if i % 3 == 0 { "unshaped" } else { "shaped" };
@@ -631,6 +633,11 @@ fn above_25_pairs_the_summary_is_the_tie_corrected_normal_approximation_of_scipy
     let w = &v["paired"]["wilcoxon"];
     assert_eq!(w["method"], "normal");
     assert!(w["n"].as_u64().unwrap() > 25);
+    let p = w["p"].as_f64().unwrap();
+    assert!(
+        w["w_plus"] != w["w_minus"] && (0.005..0.05).contains(&p),
+        "{w}"
+    );
     compare_with_scipy(&csv, &[&csv], "unshaped");
 }
 

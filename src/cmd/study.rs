@@ -114,9 +114,10 @@ pub struct SummaryArgs {
     /// Write comfort.svg (comfort per condition with intervals) and preference.svg into DIR.
     #[arg(long, value_name = "DIR")]
     svg: Option<PathBuf>,
-    /// The paired test's two conditions, A,B: A's comfort against B's.
-    #[arg(long, value_name = "A,B", default_value = "shaped,unshaped")]
-    pair: String,
+    /// The paired test's two conditions, A,B: A's comfort against B's [default:
+    /// shaped,unshaped, when the files have both].
+    #[arg(long, value_name = "A,B")]
+    pair: Option<String>,
     /// Add percentile bootstrap intervals (10 000 resamples) from this seed.
     #[arg(long, value_name = "SEED")]
     bootstrap: Option<u64>,

@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use thirdarm_log::EventMsg;
-use thirdarm_study::summary::{summarise, Options, Summary};
+use thirdarm_study::stats::PMethod;
+use thirdarm_study::summary::{summarise, Estimate, Options, Summary};
 use thirdarm_study::table::{self, Kind, Row};
 
 use super::SummaryArgs;
@@ -119,21 +120,20 @@ fn physics(blocks: &[BlockWindow]) -> Result<Vec<Physics>, CmdError> {
 
 /// Run `thirdarm study summary`.
 pub fn run(args: SummaryArgs) -> CmdResult {
-    let pair = args
-        .pair
-        .split_once(',')
-        .map(|(a, b)| (a.to_owned(), b.to_owned()))
-        .ok_or_else(|| CmdError::Invalid(format!("--pair {}: expected A,B", args.pair)))?;
     let answers = read(&args.files)?;
     if !answers.rows.iter().any(|r| r.kind == Kind::Rating) {
         return Err(CmdError::Invalid("no ratings in the files given".into()));
     }
+    let pair = match &args.pair {
+        Some(text) => parse_pair(text, &answers.rows)?,
+        None => Options::default().pair,
+    };
     // The ratings' statistics, and the physics of each condition over its blocks' windows.
     let physics = physics(&answers.blocks)?;
     let summary = summarise(
         &answers.rows,
         &Options {
-            pair,
+            pair: pair.clone(),
             bootstrap_seed: args.bootstrap,
         },
     );
@@ -151,10 +151,40 @@ pub fn run(args: SummaryArgs) -> CmdResult {
             serde_json::to_string_pretty(&doc).map_err(anyhow::Error::from)?
         );
     } else {
-        print_text(&summary);
+        print_text(&summary, &pair);
         print_physics(&physics);
     }
     Ok(())
+}
+
+/// `--pair A,B`: two different conditions, each with ratings in the files.
+fn parse_pair(text: &str, rows: &[Row]) -> Result<(String, String), CmdError> {
+    let Some((a, b)) = text.split_once(',') else {
+        return Err(CmdError::Invalid(format!(
+            "--pair {text}: expected two conditions, A,B (e.g. shaped,unshaped)"
+        )));
+    };
+    let (a, b) = (a.trim(), b.trim());
+    if a == b {
+        return Err(CmdError::Invalid(format!(
+            "--pair {text}: a condition against itself; name two different ones"
+        )));
+    }
+    let rated: BTreeSet<&str> = rows
+        .iter()
+        .filter(|r| r.kind == Kind::Rating)
+        .map(|r| r.condition.as_str())
+        .collect();
+    for c in [a, b] {
+        if !rated.contains(c) {
+            let have: Vec<&str> = rated.iter().copied().collect();
+            return Err(CmdError::Invalid(format!(
+                "--pair {text}: no ratings in condition {c:?}; the files have {}",
+                have.join(", ")
+            )));
+        }
+    }
+    Ok((a.to_owned(), b.to_owned()))
 }
 
 fn print_physics(p: &[Physics]) {
@@ -318,13 +348,20 @@ fn read_log(
     Ok(())
 }
 
-fn print_text(s: &Summary) {
+fn print_text(s: &Summary, pair: &(String, String)) {
     let ci = |lo: f64, hi: f64| {
         if lo.is_nan() {
             "-".to_string()
         } else {
             format!("[{lo:.2}, {hi:.2}]")
         }
+    };
+    // The bootstrap interval beside the t interval, when asked: on a bounded 1-5 scale the t
+    // interval can reach past the scale, the percentile one cannot.
+    let boot = |e: &Estimate| {
+        e.bootstrap
+            .map(|(lo, hi)| format!("  bootstrap {}", ci(lo, hi)))
+            .unwrap_or_default()
     };
     println!("{} subjects, {} ratings", s.subjects, s.ratings);
     println!(
@@ -334,28 +371,25 @@ fn print_text(s: &Summary) {
     for i in &s.items {
         let t = &i.estimate.t;
         println!(
-            "{:<16} {:<16} {:>4} {:>6.2}  {}",
+            "{:<16} {:<16} {:>4} {:>6.2}  {:<14}{}",
             i.condition,
             i.item,
             t.n,
             t.mean,
-            ci(t.lo, t.hi)
+            ci(t.lo, t.hi),
+            boot(&i.estimate)
         );
     }
     println!("\ncomfort score (mean over subjects of each subject's mean rating)");
     for c in &s.comfort {
         let t = &c.estimate.t;
-        let boot = c
-            .estimate
-            .bootstrap
-            .map(|(lo, hi)| format!("  bootstrap {}", ci(lo, hi)))
-            .unwrap_or_default();
         println!(
-            "{:<16} n {:>3}  {:.2}  {}{boot}",
+            "{:<16} n {:>3}  {:.2}  {}{}",
             c.condition,
             t.n,
             t.mean,
-            ci(t.lo, t.hi)
+            ci(t.lo, t.hi),
+            boot(&c.estimate)
         );
     }
     if !s.preference.is_empty() {
@@ -383,12 +417,26 @@ fn print_text(s: &Summary) {
         );
         match &p.wilcoxon {
             Some(w) => println!(
-                "Wilcoxon signed-rank: W = {} (W+ {}, W- {}), n = {} non-zero, p = {:.4} ({:?}), \
+                "Wilcoxon signed-rank: W = {} (W+ {}, W- {}), n = {} non-zero, p = {:.4} ({}), \
                  rank-biserial r = {:.2}",
-                w.statistic, w.w_plus, w.w_minus, w.n, w.p, w.method, w.rank_biserial
+                w.statistic,
+                w.w_plus,
+                w.w_minus,
+                w.n,
+                w.p,
+                match w.method {
+                    PMethod::Exact => "exact, ties mid-ranked",
+                    PMethod::Normal => "normal approximation, tie-corrected",
+                },
+                w.rank_biserial
             ),
             None => println!("Wilcoxon signed-rank: every difference is zero"),
         }
+    } else {
+        println!(
+            "\nno paired test: no subject rated both {} and {}; name two conditions with --pair",
+            pair.0, pair.1
+        );
     }
     for c in &s.correlations {
         println!(
