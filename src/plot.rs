@@ -605,13 +605,15 @@ mod tests {
 
     #[test]
     fn flat_data_gets_a_nonzero_range() {
-        let svg = LineChart::new("flat", "x", "y")
-            .series("c", [(0.0, 2.0), (1.0, 2.0)])
-            .to_svg_string();
-        assert!(svg.is_ok());
-        let single = LineChart::new("one", "x", "y")
-            .series("p", [(3.0, 3.0)])
-            .to_svg_string();
-        assert!(single.is_ok());
+        let flat = LineChart::new("flat", "x", "y").series("c", [(0.0, 2.0), (1.0, 2.0)]);
+        let (x, y) = flat.ranges();
+        assert_eq!(x, 0.0..1.0);
+        assert!(y.start < 2.0 && y.end > 2.0, "{y:?}");
+        assert!(flat.to_svg_string().is_ok());
+        let single = LineChart::new("one", "x", "y").series("p", [(3.0, 3.0)]);
+        let (x, y) = single.ranges();
+        assert!(x.start < 3.0 && x.end > 3.0, "{x:?}");
+        assert!(y.start < 3.0 && y.end > 3.0, "{y:?}");
+        assert!(single.to_svg_string().is_ok());
     }
 }
