@@ -390,23 +390,29 @@ pub fn newest_log(dir: &Path) -> Result<PathBuf, CmdError> {
 /// and the disk.
 const FLUSH_MARGIN: Duration = Duration::from_millis(300);
 
-/// The running daemon's log in `dir` (the newest file), once it holds everything sent so far:
-/// after the daemon's own `log.flush_ms`, read from the `/config` at the log's start.
+/// The running daemon's log in `dir` (the newest file), once it holds everything sent so far
+/// ([`wait_flushed`]).
 pub fn flushed_log(dir: &Path) -> Result<PathBuf, CmdError> {
     let log = newest_log(dir)?;
-    let bytes = std::fs::read(&log)
-        .map_err(|e| CmdError::Failed(anyhow::anyhow!("cannot read {}: {e}", log.display())))?;
+    wait_flushed(&log).map_err(CmdError::Failed)?;
+    Ok(log)
+}
+
+/// Wait until the running daemon's `log` holds everything sent to it so far: the daemon's own
+/// `log.flush_ms`, read from the `/config` at the log's start, and a margin.
+pub fn wait_flushed(log: &Path) -> anyhow::Result<()> {
+    let bytes = std::fs::read(log).with_context(|| format!("cannot read {}", log.display()))?;
     let flush_ms = thirdarm_report::read(&bytes)
         .ok()
         .and_then(|run| run.config?["log"]["flush_ms"].as_u64())
-        .ok_or_else(|| {
-            CmdError::Failed(anyhow::anyhow!(
+        .with_context(|| {
+            format!(
                 "{}: no /config with log.flush_ms: is this a thirdarm log?",
                 log.display()
-            ))
+            )
         })?;
     std::thread::sleep(Duration::from_millis(flush_ms) + FLUSH_MARGIN);
-    Ok(log)
+    Ok(())
 }
 
 /// Send one OSC message from `socket` to `to`.

@@ -17,7 +17,7 @@ use super::answers::{self, Answers, Tablet};
 use super::dir::StudyDir;
 use super::RunArgs;
 use crate::cli::{CmdError, CmdResult};
-use crate::cmd::daemon_link::{Active, DaemonLink};
+use crate::cmd::daemon_link::{self, Active, DaemonLink};
 
 /// Run a session.
 pub fn run(args: RunArgs) -> CmdResult {
@@ -458,8 +458,7 @@ fn fitted_model(
         }
     }
     boundary("end")?;
-    // The logger writes at least every log.flush_ms (500 ms by default).
-    std::thread::sleep(LOG_FLUSH_WAIT);
+    daemon_link::wait_flushed(log)?;
     let bytes = std::fs::read(log).with_context(|| format!("reading {}", log.display()))?;
     let shown = log.display().to_string();
     let rec = read_log(
@@ -491,10 +490,6 @@ fn fitted_model(
         enabled: true,
     })
 }
-
-/// How long after the calibration's last move its log is read: past the logger's flush period
-/// (`log.flush_ms`, 500 ms by default).
-const LOG_FLUSH_WAIT: Duration = Duration::from_millis(1500);
 
 fn unix_now() -> f64 {
     SystemTime::now()
