@@ -483,6 +483,23 @@ fn every_command_of_the_guide_runs() {
         serde_json::from_slice(&std::fs::read(sandbox.at().join("report.json")).unwrap()).unwrap();
     let moves = report["moves"].as_array().unwrap();
     assert!(moves.iter().any(|m| m["shaping"]["enabled"] == false));
+    // As the guide reads: the unshaped move's residual peak tens of percent of the move (about
+    // 49 %), the shaped ones' about 1 % or less (0.15-0.95 % measured).
+    let peaks = |enabled: bool| -> Vec<f64> {
+        let of = moves.iter().filter(|m| m["shaping"]["enabled"] == enabled);
+        of.filter_map(|m| m["residual"]["peak_pct"].as_f64())
+            .collect()
+    };
+    let (shaped, unshaped) = (peaks(true), peaks(false));
+    eprintln!("residual peaks, % of the move: shaped {shaped:?}, unshaped {unshaped:?}");
+    assert!(
+        !shaped.is_empty() && shaped.iter().all(|&p| p < 1.5),
+        "{shaped:?}"
+    );
+    assert!(
+        !unshaped.is_empty() && unshaped.iter().all(|&p| p >= 20.0),
+        "{unshaped:?}"
+    );
     assert!(!report["notes"].as_array().unwrap().is_empty());
     let svgs = std::fs::read_dir(sandbox.at().join("report"))
         .unwrap()

@@ -1,6 +1,6 @@
 //! `thirdarm ident calibrate --sim`, end to end: identification moves at five elbow poses on the
 //! simulated arm whose mount follows the elbow, fitted into a schedule that recovers the simulated
-//! mode at every pose and over the elbow's range within 0.15 % (measured: about 0.07 % low, the
+//! mode at every pose and over the elbow's range 0.04-0.1 % low (measured about 0.07 %: the
 //! servo's compliance in series with the mount) and its coupling within 0.001; and on the same
 //! arm with a fixed mount, no pose dependence is reported.
 
@@ -52,7 +52,11 @@ fn calibration_recovers_the_simulated_schedule() {
             truth(q),
             100.0 * off
         );
-        assert!(off.abs() < 0.0015, "elbow {q}: {wn} vs {}", truth(q));
+        assert!(
+            (-0.001..-0.0004).contains(&off),
+            "elbow {q}: {wn} vs {}",
+            truth(q)
+        );
     }
     let m = &fit["model"];
     let (wn0, coupling) = (m["wn0"].as_f64().unwrap(), m["coupling"].as_f64().unwrap());
@@ -72,7 +76,7 @@ fn calibration_recovers_the_simulated_schedule() {
         "model vs simulation over the elbow's range: within {:.3} %",
         100.0 * worst
     );
-    assert!(worst < 0.0015, "{worst}");
+    assert!(worst < 0.001, "{worst}");
     // The recommendation beats the seed paper's 0.656 s at <= 1 %.
     let best = fit["candidates"]
         .as_array()

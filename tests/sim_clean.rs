@@ -134,5 +134,8 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
         .filter(|m| m.value["kind"] == "note_played")
         .count();
     let lost = excused.iter().filter(|e| e.contains("not played")).count();
-    assert!(played + lost >= 25, "{played} notes played of 30, {lost} lost to stalls");
+    assert!(
+        played + lost >= 25,
+        "{played} notes played of 30, {lost} lost to stalls"
+    );
 }

@@ -572,7 +572,7 @@ fn a_six_subject_study_runs_unattended_and_summarises_like_scipy() {
     );
     // docs/design.md, *User study*: about 0.14 % against 13 %, 0.66 s of penalty.
     assert!(
-        rs <= 0.5 && ru >= 8.0,
+        rs <= 0.5 && ru >= 8.0 && rs / ru <= 0.05,
         "shaped residual {rs} % vs unshaped {ru} %"
     );
     let penalty = shaped["penalty_s"].as_f64().unwrap();
@@ -870,6 +870,7 @@ hold_s = 1.5
     // The simulated mount is the built-in config's sim.mount_wn 9.62 rad/s, mount_zeta 0.094.
     let wn: f64 = kept("fitted_wn").parse().unwrap();
     let zeta: f64 = kept("fitted_zeta").parse().unwrap();
+    eprintln!("calibration fitted wn {wn} rad/s, zeta {zeta}");
     assert!((wn - 9.62).abs() < 0.02 * 9.62, "wn {wn}");
     assert!((zeta - 0.094).abs() < 0.1 * 0.094, "zeta {zeta}");
     // The shaped-fitted block ran with that design on the shoulder: the daemon logged the change.

@@ -192,7 +192,7 @@ const POSES: [(f64, f64); 5] = [
 #[test]
 fn the_scheduled_shaper_leaves_under_one_percent_at_every_elbow_pose() {
     let mut arm = Arm::new(Config::builtin_sim());
-    let mut worst = 0.0f64;
+    let (mut best, mut worst) = (f64::INFINITY, 0.0f64);
     eprintln!(
         "elbow  move  wn(q)   scheduled  fixed ZVD 9.62  (residual, % of the unshaped move's)"
     );
@@ -206,16 +206,29 @@ fn the_scheduled_shaper_leaves_under_one_percent_at_every_elbow_pose() {
             100.0 * fixed / unshaped
         );
         assert!(unshaped > 0.1, "the unshaped move rings: {unshaped}");
+        best = best.min(scheduled / unshaped);
         worst = worst.max(scheduled / unshaped);
         if elbow.abs() > 1.0 {
-            // Bent, the fixed design misses the mode; the schedule does not.
+            // Bent, the fixed design misses the mode (wn 11.17 rad/s there, docs/design.md
+            // says 4.5 % left); the schedule does not.
+            assert!((wn - 11.17).abs() < 0.01, "{wn}");
             assert!(fixed > 3.0 * scheduled, "{fixed} vs {scheduled}");
+            assert!(
+                (fixed / unshaped / 0.045 - 1.0).abs() < 0.1,
+                "fixed {fixed}"
+            );
         }
     }
+    // docs/design.md: the scheduled ZVD leaves 0.20-0.49 % (each end within 10 %).
     assert!(
-        worst <= 0.01,
+        worst <= 0.01 && (worst / 0.0049 - 1.0).abs() < 0.1,
         "worst scheduled residual {:.3} %",
         100.0 * worst
+    );
+    assert!(
+        (best / 0.0020 - 1.0).abs() < 0.1,
+        "best {:.3} %",
+        100.0 * best
     );
     // Every scheduled move from rest was designed for its pose before it started.
     let designs: Vec<f64> = arm

@@ -64,57 +64,67 @@ fn run(method: Method, rate: f64, offset: f64, drift: f64) -> Stats {
     s
 }
 
-fn assert_nls(s: &Stats, wn_std: f64, zeta_std: f64) {
-    assert!(s.wn_bias.abs() <= 0.1, "{s:?}");
-    assert!(s.zeta_bias.abs() <= 1.0, "{s:?}");
-    assert!(s.wn_std <= wn_std, "{s:?}");
-    assert!(s.zeta_std <= zeta_std, "{s:?}");
-    for c in [s.wn_cover, s.zeta_cover] {
-        assert!((0.90..=0.99).contains(&c), "coverage {c}: {s:?}");
+/// docs/reference.md, *Identification accuracy*, as printed there: per method and rate, wn's
+/// bias and spread, then zeta's, in percent of the truth.
+const TABLE: [(Method, f64, [f64; 4]); 6] = [
+    (Method::Nls, 100.0, [0.0, 0.13, 0.0, 1.4]),
+    (Method::Nls, 1000.0, [0.0, 0.042, 0.0, 0.36]),
+    (Method::Logdec, 100.0, [0.25, 4.0, -9.2, 8.8]),
+    (Method::Logdec, 1000.0, [-0.16, 3.4, -13.3, 5.7]),
+    (Method::Refined, 100.0, [0.0, 0.9, -1.2, 3.3]),
+    (Method::Refined, 1000.0, [0.0, 0.5, -0.2, 1.2]),
+];
+
+/// `s` is the table's row: each bias within 0.05 points plus 2 % of the printed value, each
+/// spread within 3 % (the trials are seeded: the same on every machine, to rounding).
+fn assert_row(s: &Stats, [wn_bias, wn_std, zeta_bias, zeta_std]: [f64; 4]) {
+    let bias = |got: f64, printed: f64| (got - printed).abs() <= 0.05 + 0.02 * printed.abs();
+    let spread = |got: f64, printed: f64| (got / printed - 1.0).abs() <= 0.03;
+    assert!(
+        bias(s.wn_bias, wn_bias) && spread(s.wn_std, wn_std),
+        "wn: {s:?}"
+    );
+    assert!(
+        bias(s.zeta_bias, zeta_bias) && spread(s.zeta_std, zeta_std),
+        "zeta: {s:?}"
+    );
+}
+
+#[test]
+fn every_estimator_measures_as_the_table_says() {
+    for (method, rate, row) in TABLE {
+        assert_row(&run(method, rate, 0.0, 0.0), row);
+    }
+}
+
+/// The default method's 95 % intervals cover the truth as they claim.
+#[test]
+fn the_least_squares_intervals_cover_the_truth() {
+    for rate in [100.0, 1000.0] {
+        let s = run(Method::Nls, rate, 0.0, 0.0);
+        for c in [s.wn_cover, s.zeta_cover] {
+            assert!((0.90..=0.99).contains(&c), "coverage {c}: {s:?}");
+        }
     }
 }
 
 #[test]
-fn nls_at_100_hz() {
-    assert_nls(&run(Method::Nls, 100.0, 0.0, 0.0), 0.25, 2.5);
-}
-
-#[test]
-fn nls_at_1_khz() {
-    assert_nls(&run(Method::Nls, 1000.0, 0.0, 0.0), 0.1, 1.0);
-}
-
-#[test]
-fn nls_with_offset_and_drift() {
-    // 5 % of the amplitude as offset, 3 % of it per second as drift.
+fn least_squares_fits_the_sensors_offset_and_drift_away() {
+    // 5 % of the amplitude as offset, 3 % of it per second as drift: the same as without.
     let s = run(Method::Nls, 100.0, 0.05 * AMPLITUDE, 0.03 * AMPLITUDE);
-    assert_nls(&s, 0.25, 2.5);
+    assert_row(&s, TABLE[0].2);
 }
 
 #[test]
-fn the_papers_two_peak_method_reads_zeta_low() {
-    // docs/reference.md, *Identification accuracy*: -11 % at 100 Hz, -22 % at 1 kHz. Noisy maxima
-    // read high, and the second (smaller) peak more so relative to its size, so ln(x0/x1) shrinks.
-    // This is the bias the default method exists to remove; the test keeps it on record.
+fn the_papers_two_peak_method_reads_zeta_low_and_offsets_move_it() {
+    // Noisy maxima read high, and the second (smaller) peak more so relative to its size, so
+    // ln(x0/x1) shrinks: the bias the default method exists to remove, kept on record.
     let s100 = run(Method::Logdec, 100.0, 0.0, 0.0);
     let s1k = run(Method::Logdec, 1000.0, 0.0, 0.0);
-    assert!(s100.zeta_bias < -5.0, "{s100:?}");
-    assert!(
-        s1k.zeta_bias < -12.0 && s1k.zeta_bias < s100.zeta_bias,
-        "{s1k:?}"
-    );
-    // With the sensor's offset and drift (peaks read from the commanded zero) it moves by more
-    // than 10 % again, up or down depending on which side of zero the two peaks lie (here the
-    // first whole lobe is a trough, so the offset shrinks x0 less than x1 and zeta reads high).
+    assert!(s100.zeta_bias < -5.0 && s1k.zeta_bias < s100.zeta_bias);
+    // With the sensor's offset and drift (peaks read from the commanded zero) it moves by about
+    // 22 points, up or down depending on which side of zero the two peaks lie (here the first
+    // whole lobe is a trough, so the offset shrinks x0 less than x1 and zeta reads high, +12 %).
     let off = run(Method::Logdec, 100.0, 0.05 * AMPLITUDE, 0.03 * AMPLITUDE);
-    assert!((off.zeta_bias - s100.zeta_bias).abs() > 10.0, "{off:?}");
-}
-
-#[test]
-fn the_refined_log_decrement_is_nearly_unbiased() {
-    // Its regression error bars are not claimed to cover (they ignore the correlation between
-    // neighbouring peak-to-trough amplitudes: about 80 % coverage here); only the NLS bars are.
-    let s = run(Method::Refined, 1000.0, 0.0, 0.0);
-    assert!(s.zeta_bias.abs() < 3.0 && s.wn_bias.abs() < 0.3, "{s:?}");
-    assert!(s.zeta_std < 3.0, "{s:?}");
+    assert!((off.zeta_bias - 12.4).abs() < 0.5, "{off:?}");
 }

@@ -330,3 +330,32 @@ proptest! {
         prop_assert!((ei.residual_vibration(wn, 0.0).unwrap() - vtol).abs() < 1e-12);
     }
 }
+
+/// docs/reference.md, *Bugs in public implementations* (computed): MZV's impulses in reverse
+/// order leave 16 % at zeta 0.1, and MZV with ZV's damping exponent (`exp(-zeta pi / root)`
+/// instead of `exp(-0.75 zeta pi / root)`) leaves 2.5 %.
+#[test]
+fn the_public_mzv_bugs_leave_what_the_reference_says() {
+    let (wn, zeta) = (9.62, 0.1);
+    let mzv = ShaperType::Mzv.design(wn, zeta).unwrap();
+    assert!(mzv.residual_vibration(wn, zeta).unwrap() < 1e-12);
+    let reversed: Vec<f64> = mzv.amplitudes().iter().rev().copied().collect();
+    let v = Impulses::custom(&reversed, mzv.times())
+        .unwrap()
+        .residual_vibration(wn, zeta)
+        .unwrap();
+    assert!((v - 0.162).abs() < 0.001, "reversed: {v}");
+    let root = (1.0 - zeta * zeta).sqrt();
+    let k = (-zeta * core::f64::consts::PI / root).exp();
+    let (a, b) = (
+        1.0 - core::f64::consts::FRAC_1_SQRT_2,
+        core::f64::consts::SQRT_2 - 1.0,
+    );
+    let raw = [a, b * k, a * k * k];
+    let sum: f64 = raw.iter().sum();
+    let v = Impulses::custom(&raw.map(|x| x / sum), mzv.times())
+        .unwrap()
+        .residual_vibration(wn, zeta)
+        .unwrap();
+    assert!((v - 0.0251).abs() < 0.0005, "ZV's exponent: {v}");
+}
