@@ -44,6 +44,16 @@ impl Sim {
     }
 }
 
+impl Drop for Sim {
+    /// A failed test leaves no simulator behind (a no-op once `stop` has reaped it).
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
 fn dxl(port: &Path, args: &[&str]) -> (i32, String) {
     let out = Command::new(BIN)
         .arg("dxl")

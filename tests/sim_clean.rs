@@ -1,9 +1,10 @@
 //! A clean first run: a minute of `run --sim --no-realtime` with moves and notes prints no error;
 //! the simulator's own stalls are counted in `/stats`, and a servo made silent on purpose is
-//! still reported. One exception, as on hardware: a stall of the simulator's thread longer than
-//! the servos' Bus Watchdog (which an overloaded machine can give a thread that is not real-time)
-//! stops the servos, and the daemon says so and what it cost (the notes of that moment); such
-//! errors are allowed only around a stall the simulator measured.
+//! still reported. One exception, as on hardware: a stall longer than the servos' Bus Watchdog,
+//! of the simulator's thread or of the control loop (which an overloaded machine can give threads
+//! that are not real-time), stops the servos, and the daemon says so and what it cost (the notes
+//! of that moment); such errors are allowed only around a stall the simulator or the daemon's
+//! own `/stats` (`catch_up_max_ms`) measured.
 //!
 //! The one wall-clock test of its kind: a minute, as a session on a laptop would run, paced by
 //! the wall clock but every wait bounded by a deadline.
@@ -66,6 +67,15 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
     );
 
     let log = read_mcap(&f.logs[0]);
+    // The control loop's own stalls past the watchdog: where its longest catch-up grew past it.
+    let mut worst_ms = 0.0;
+    for m in &log["/stats"] {
+        let ms = m.value["catch_up_max_ms"].as_f64().unwrap_or(0.0);
+        if ms > worst_ms && ms >= WATCHDOG.as_secs_f64() * 1e3 {
+            long_stalls.push((m.log_time - 2_000_000_000, m.log_time + 3_000_000_000));
+        }
+        worst_ms = f64::max(worst_ms, ms);
+    }
     let mut excused = Vec::new();
     let errors: Vec<&str> = log["/log"]
         .iter()
@@ -83,7 +93,7 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
         .collect();
     if !excused.is_empty() {
         eprintln!(
-            "{} error lines during {} simulator stalls past the {WATCHDOG:?} watchdog: {excused:?}",
+            "{} error lines during {} stalls past the {WATCHDOG:?} watchdog: {excused:?}",
             excused.len(),
             long_stalls.len()
         );
