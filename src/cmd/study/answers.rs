@@ -508,4 +508,166 @@ mod tests {
         assert_eq!(session.join().unwrap(), 1);
         assert_eq!(tries.load(Ordering::SeqCst), 2);
     }
+
+    /// The tablet's next message from the runner, whatever it is.
+    fn next(tablet: &UdpSocket) -> OscMessage {
+        let mut buf = [0u8; 4096];
+        let (n, _) = tablet
+            .recv_from(&mut buf)
+            .expect("a message from the runner");
+        let (_, p) = rosc::decoder::decode_udp(&buf[..n]).unwrap();
+        messages(p).remove(0)
+    }
+
+    fn send(from: &UdpSocket, to: SocketAddr, addr: &str, args: Vec<OscType>) {
+        send_to(from, to, addr, args).unwrap();
+    }
+
+    fn s(v: &str) -> OscType {
+        OscType::String(v.into())
+    }
+
+    /// A block's ratings on the tablet, message by message: the block and each item asked (with
+    /// its question and scale); each malformed answer refused with the address and the reason;
+    /// a datagram from another host ignored; each good answer kept, then acknowledged with its
+    /// item and value; what is still missing asked again after [`ASK_AGAIN`], and only that.
+    #[test]
+    fn a_blocks_ratings_are_asked_refused_kept_acknowledged_and_asked_again() {
+        let (tablet, mut runner) = pair();
+        let to = runner.socket.local_addr().unwrap();
+        let kept = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let k2 = kept.clone();
+        let item = |name: &str, question: &str| Item {
+            name: name.into(),
+            question: question.into(),
+            min: 1,
+            max: 5,
+        };
+        let session = std::thread::spawn(move || {
+            let items = [
+                item("comfort", "How comfortable?"),
+                item("weight", "Its weight?"),
+            ];
+            let asked: Vec<&Item> = items.iter().collect();
+            let mut store = |i: &Item, v: i64| {
+                // A slow disk: an ack sent before the answer is kept would come first.
+                std::thread::sleep(Duration::from_millis(100));
+                k2.lock().unwrap().push((i.name.clone(), v));
+                Ok(())
+            };
+            let context = vec![s("p1"), OscType::Int(2), s("shaped")];
+            runner.ratings(context, &asked, &mut store).unwrap();
+            runner.refused
+        });
+        let block = next(&tablet);
+        assert_eq!(block.addr, "/study/ask/block");
+        assert_eq!(block.args, [s("p1"), OscType::Int(2), s("shaped")]);
+        for (name, question) in [("comfort", "How comfortable?"), ("weight", "Its weight?")] {
+            let ask = next(&tablet);
+            assert_eq!(ask.addr, "/study/ask");
+            let scale = [OscType::Int(1), OscType::Int(5)];
+            assert_eq!(ask.args, [&[s(name), s(question)][..], &scale].concat());
+        }
+        // Another host's datagram is not even refused.
+        let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
+        send(
+            &stranger,
+            to,
+            "/study/rating",
+            vec![s("comfort"), OscType::Int(1)],
+        );
+        for (addr, args, why) in [
+            (
+                "/study/rating",
+                vec![s("comfort"), s("four")],
+                "value must be an integer (i), got String(\"four\")",
+            ),
+            (
+                "/study/rating",
+                vec![s("comfort")],
+                "expects s i (item, value), got 1 argument(s)",
+            ),
+            (
+                "/study/rating",
+                vec![s("comfort"), OscType::Int(9)],
+                "9 is outside comfort's scale 1-5",
+            ),
+            (
+                "/study/rating",
+                vec![s("smell"), OscType::Int(3)],
+                "item \"smell\" is not asked now: rate comfort, weight",
+            ),
+            (
+                "/study/choice",
+                vec![s("shaped")],
+                "/study/choice is not asked now",
+            ),
+        ] {
+            send(&tablet, to, addr, args);
+            let refused = next(&tablet);
+            assert_eq!(refused.addr, "/study/refused");
+            assert_eq!(refused.args, [s(addr), s(why)]);
+        }
+        assert!(kept.lock().unwrap().is_empty(), "nothing kept yet");
+        // An integral float is an integer (tablet apps send either).
+        send(
+            &tablet,
+            to,
+            "/study/rating",
+            vec![s("comfort"), OscType::Float(4.0)],
+        );
+        let ack = next(&tablet);
+        assert_eq!(
+            (ack.addr.as_str(), &ack.args[..]),
+            ("/study/ack", &[s("comfort"), OscType::Int(4)][..])
+        );
+        assert_eq!(*kept.lock().unwrap(), [("comfort".to_string(), 4)]);
+        // Weight not answered: asked again, alone, after ASK_AGAIN.
+        let before = Instant::now();
+        let block = next(&tablet);
+        assert!(before.elapsed() >= ASK_AGAIN - Duration::from_millis(500));
+        assert_eq!(block.addr, "/study/ask/block");
+        let ask = next(&tablet);
+        assert_eq!(ask.args[0], s("weight"));
+        send(
+            &tablet,
+            to,
+            "/study/rating",
+            vec![s("weight"), OscType::Int(2)],
+        );
+        let ack = next(&tablet);
+        assert_eq!(ack.args, [s("weight"), OscType::Int(2)]);
+        assert_eq!(session.join().unwrap(), 5);
+        assert_eq!(kept.lock().unwrap().len(), 2);
+    }
+
+    /// The forced choice lists the options, refuses one that is not among them and acknowledges
+    /// the chosen one by name.
+    #[test]
+    fn the_choice_lists_its_options_and_acknowledges_the_one_chosen() {
+        let (tablet, mut runner) = pair();
+        let to = runner.socket.local_addr().unwrap();
+        let session = std::thread::spawn(move || {
+            runner
+                .choice(&["shaped", "unshaped"], &mut |_: &String| Ok(()))
+                .unwrap();
+        });
+        let ask = next(&tablet);
+        assert_eq!(ask.addr, "/study/ask/choice");
+        assert_eq!(ask.args, [s("shaped"), s("unshaped")]);
+        send(&tablet, to, "/study/choice", vec![s("stationary")]);
+        let refused = next(&tablet);
+        assert_eq!(
+            refused.args,
+            [
+                s("/study/choice"),
+                s("\"stationary\" is not one of shaped, unshaped")
+            ]
+        );
+        send(&tablet, to, "/study/choice", vec![s("unshaped")]);
+        let ack = next(&tablet);
+        assert_eq!(ack.addr, "/study/ack/choice");
+        assert_eq!(ack.args, [s("unshaped")]);
+        session.join().unwrap();
+    }
 }
