@@ -169,6 +169,8 @@ fn shoulder_active(d: &SimDaemon, enabled: i32) -> Duration {
         OscType::Float(9.62),
         OscType::Float(0.1),
         OscType::Int(enabled),
+        // The built-in shoulder's design follows the elbow's pose schedule.
+        OscType::Int(1),
     ];
     let mut seen = Vec::new();
     let said = wait_for(Duration::from_secs(1), || {

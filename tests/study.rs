@@ -712,6 +712,17 @@ fn a_killed_session_resumes_at_its_first_incomplete_block_and_loses_no_rating() 
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(seen, "block 2 was not rated within 30 s");
+    // The runner's daemon is told to stop when the runner dies: it finishes its log.
+    let finished = || {
+        logs(&dir).first().is_some_and(|f| {
+            std::fs::read(f).is_ok_and(|b| b.len() > 8 && b.ends_with(mcap::MAGIC))
+        })
+    };
+    assert!(
+        common::wait_for(Duration::from_secs(10), finished),
+        "the killed runner's daemon did not finish its log: {:?}",
+        logs(&dir)
+    );
     let before = rows(&dir);
     assert_eq!(
         before
@@ -726,6 +737,15 @@ fn a_killed_session_resumes_at_its_first_incomplete_block_and_loses_no_rating() 
     let out = ok(session(&dir, &protocol, "p1", &panel).output().unwrap());
     assert!(out.contains("resuming at block 2"), "{out}");
     assert!(out.contains("3 ratings given in this session"), "{out}");
+    // The resumed session played block 2 again, and block 3, not block 1.
+    let resumed = logs(&dir);
+    assert_eq!(resumed.len(), 2, "{resumed:?}");
+    let played: Vec<i64> = common::events(&common::read_mcap(&resumed[1]))
+        .iter()
+        .filter(|e| e.value["kind"] == "study_block" && e.value["phase"] == "start")
+        .map(|e| e.value["block"].as_i64().unwrap())
+        .collect();
+    assert_eq!(played, [2, 3]);
     let after = rows(&dir);
     assert_eq!(
         &after[..before.len()],

@@ -38,13 +38,18 @@ pub struct Active {
     pub zeta: f32,
     /// Shaping on.
     pub enabled: bool,
+    /// The design follows the joint's pose schedule (its wn and zeta are those of the pose now).
+    pub scheduled: bool,
 }
 
 impl Active {
-    /// Whether `self` has `other`'s design (type, and wn and zeta to the f32 of the reply).
+    /// Whether `self` has `other`'s design: both following the schedule of the same type, or
+    /// both fixed with the same type, wn and zeta (to the f32 of the reply).
     fn same_design(&self, other: &Active) -> bool {
         let near = |a: f32, b: f32| (a - b).abs() <= 1e-5 * b.abs().max(1.0);
-        self.kind == other.kind && near(self.wn, other.wn) && near(self.zeta, other.zeta)
+        self.kind == other.kind
+            && self.scheduled == other.scheduled
+            && (other.scheduled || near(self.wn, other.wn) && near(self.zeta, other.zeta))
     }
 
     /// Whether `self` is `target`: its design, on or off alike.
@@ -235,14 +240,17 @@ impl DaemonLink {
                 continue;
             }
             if target.kind != "none" && now.is_none_or(|s| !s.same_design(target)) {
-                self.send(
-                    &format!("/arm/{joint}/shaper"),
+                // Back to the schedule, or a fixed design.
+                let args = if target.scheduled {
+                    vec![OscType::String("schedule".into())]
+                } else {
                     vec![
                         OscType::String(target.kind.clone()),
                         OscType::Float(target.wn),
                         OscType::Float(target.zeta),
-                    ],
-                )?;
+                    ]
+                };
+                self.send(&format!("/arm/{joint}/shaper"), args)?;
             }
             if now.is_none_or(|s| s.enabled != target.enabled) {
                 self.send(
@@ -345,7 +353,7 @@ fn receive(socket: &UdpSocket, tx: &mpsc::Sender<Reply>, ready: &AtomicBool) {
                 }
                 (
                     ["", "arm", joint, "shaper", "active"],
-                    [OscType::String(kind), OscType::Float(wn), OscType::Float(zeta), OscType::Int(on)],
+                    [OscType::String(kind), OscType::Float(wn), OscType::Float(zeta), OscType::Int(on), OscType::Int(scheduled)],
                 ) => Reply::Shaper(
                     joint.to_string(),
                     Active {
@@ -353,6 +361,7 @@ fn receive(socket: &UdpSocket, tx: &mpsc::Sender<Reply>, ready: &AtomicBool) {
                         wn: *wn,
                         zeta: *zeta,
                         enabled: *on != 0,
+                        scheduled: *scheduled != 0,
                     },
                 ),
                 (["", "arm", "error"], [OscType::String(e)]) => Reply::Error(e.clone()),

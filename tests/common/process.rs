@@ -33,7 +33,8 @@ pub struct Process {
     pub startup: Vec<String>,
     stderr: mpsc::Receiver<String>,
     sender: UdpSocket,
-    _replies: UdpSocket,
+    /// Where its replies go, when the test does not take them itself.
+    _replies: Option<UdpSocket>,
     _dir: tempfile::TempDir,
 }
 
@@ -42,6 +43,11 @@ impl Process {
     /// wait until it says where it listens.
     pub fn start(config: Option<&str>) -> Process {
         Self::launch(config, true, None, &[])
+    }
+
+    /// [`Process::start`] with its replies sent to `reply` (a client under test listens there).
+    pub fn start_replying_to(config: Option<&str>, reply: SocketAddr) -> Process {
+        Self::launch(config, true, None, &["--reply", &reply.to_string()])
     }
 
     /// [`Process::start`] with its logs in `logs` (shared by several runs).
@@ -62,7 +68,11 @@ impl Process {
     fn launch(config: Option<&str>, sim: bool, logs: Option<&Path>, args: &[&str]) -> Process {
         let dir = tempfile::tempdir().unwrap();
         let logs = logs.map_or_else(|| dir.path().join("logs"), Path::to_owned);
-        let replies = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let replies = if args.contains(&"--reply") {
+            None
+        } else {
+            Some(UdpSocket::bind("127.0.0.1:0").unwrap())
+        };
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_thirdarm"));
         cmd.arg("run");
         if let Some(text) = config {
@@ -76,8 +86,12 @@ impl Process {
                 .arg(dir.path().join("bus"));
         }
         let mut child = cmd
-            .args(["--listen", "127.0.0.1:0", "--reply"])
-            .arg(replies.local_addr().unwrap().to_string())
+            .args(["--listen", "127.0.0.1:0"])
+            .args(
+                replies
+                    .iter()
+                    .flat_map(|r| ["--reply".to_string(), r.local_addr().unwrap().to_string()]),
+            )
             .arg("--log-dir")
             .arg(&logs)
             .arg("--no-realtime")

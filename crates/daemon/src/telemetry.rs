@@ -52,13 +52,15 @@ struct ShaperSlot {
 }
 
 const ENABLED_BIT: u64 = 1 << 8;
+/// The bit of the packed kind that says the design follows the pose schedule.
+const SCHEDULED_BIT: u64 = 1 << 9;
 
 impl ShaperSlot {
     fn encode(s: &ActiveShaper) -> u64 {
         let kind = s.kind.map_or(0, |k| {
             1 + ShaperType::ALL.iter().position(|&t| t == k).unwrap_or(0) as u64
         });
-        kind | if s.enabled { ENABLED_BIT } else { 0 }
+        kind | if s.enabled { ENABLED_BIT } else { 0 } | if s.scheduled { SCHEDULED_BIT } else { 0 }
     }
 
     /// Publish `s` if it differs from what is published (only the single writer calls this).
@@ -101,6 +103,7 @@ impl ShaperSlot {
             wn,
             zeta,
             enabled: kind & ENABLED_BIT != 0,
+            scheduled: kind & SCHEDULED_BIT != 0,
         };
         Some((before / 2, shaper))
     }
@@ -255,6 +258,7 @@ mod tests {
             wn: f64::from(k),
             zeta: f64::from(k) * 1e-6,
             enabled: k % 2 == 0,
+            scheduled: k % 3 == 0,
         }
     }
 
@@ -272,6 +276,7 @@ mod tests {
             wn: 0.0,
             zeta: 0.0,
             enabled: false,
+            scheduled: false,
         };
         t.set_shaper(j, &none);
         assert_eq!(t.shaper(j), (2, none));

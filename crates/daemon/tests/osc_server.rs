@@ -411,6 +411,7 @@ fn a_shaper_change_published_by_the_core_is_answered_with_the_active_design() {
         wn: 9.62,
         zeta: 0.1,
         enabled: true,
+        scheduled: true,
     };
     // The first publication is no change: nothing is sent for it.
     rig.telemetry.set_shaper(sh, &zvd);
@@ -419,6 +420,7 @@ fn a_shaper_change_published_by_the_core_is_answered_with_the_active_design() {
     let zv = ActiveShaper {
         kind: Some(ShaperType::Zv),
         wn: 8.5,
+        scheduled: false,
         ..zvd
     };
     rig.telemetry.set_shaper(sh, &zv);
@@ -431,7 +433,8 @@ fn a_shaper_change_published_by_the_core_is_answered_with_the_active_design() {
                 OscType::String("zv".into()),
                 OscType::Float(8.5),
                 OscType::Float(0.1),
-                OscType::Int(1)
+                OscType::Int(1),
+                OscType::Int(0)
             ]
         )]
     );

@@ -315,9 +315,11 @@ fn targets(
                 },
                 Shaping::Start => Active { enabled: true, ..s },
                 Shaping::Fitted => fitted.expect("calibrated before the blocks").clone(),
+                // A type at the mode the joint runs when the session begins, fixed.
                 Shaping::Type(kind) => Active {
                     kind: kind.clone(),
                     enabled: true,
+                    scheduled: false,
                     ..s
                 },
             };
@@ -406,6 +408,7 @@ fn fitted_model(
             wn: wn.parse()?,
             zeta: zeta.parse()?,
             enabled: true,
+            scheduled: false,
         });
     }
     let Some(log) = log else {
@@ -488,6 +491,7 @@ fn fitted_model(
         wn: r.wn as f32,
         zeta: r.zeta as f32,
         enabled: true,
+        scheduled: false,
     })
 }
 

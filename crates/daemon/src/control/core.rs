@@ -62,6 +62,8 @@ pub struct ActiveShaper {
     pub zeta: f64,
     /// Shaping on.
     pub enabled: bool,
+    /// Designed by the joint's pose schedule (it follows the pose), not by a command.
+    pub scheduled: bool,
 }
 
 struct JointCore {
@@ -175,6 +177,7 @@ impl ControlCore {
                         wn: s.wn,
                         zeta: s.zeta,
                         enabled: s.enabled,
+                        scheduled: s.schedule.is_some(),
                     },
                 ),
                 None => (Impulses::IDENTITY, ActiveShaper::default()),
@@ -457,7 +460,7 @@ impl ControlCore {
                     shaper: kind.name(),
                     wn: j.design.wn,
                     zeta: j.design.zeta,
-                    scheduled: j.following && j.schedule.is_some(),
+                    scheduled: j.design.scheduled,
                 });
             }
         }
@@ -497,7 +500,13 @@ impl ControlCore {
         let Some((kind, wn, zeta)) = j.scheduled_mode(q) else {
             return;
         };
-        if j.design.kind == Some(kind) && j.design.wn == wn && j.design.zeta == zeta {
+        // Already this design, by the schedule (a command's design of the same mode is installed
+        // again as the schedule's, so that it follows the pose from here on and says so).
+        if j.design.scheduled
+            && j.design.kind == Some(kind)
+            && j.design.wn == wn
+            && j.design.zeta == zeta
+        {
             return;
         }
         let done = kind
@@ -541,6 +550,7 @@ impl ControlCore {
             wn,
             zeta,
             enabled: j.shaper.is_enabled(),
+            scheduled,
         };
         j.changed(change);
         emit(RtEvent::ShaperChange {
@@ -1622,6 +1632,7 @@ mod tests {
             wn: 8.5,
             zeta: 0.12,
             enabled: true,
+            scheduled: false,
         };
         assert_eq!(c.active_shaper(sh), after);
         c.publish(&t);

@@ -209,13 +209,15 @@ impl ForeignHosts {
 }
 
 /// Wall-clock time, ns since the Unix epoch.
-/// The arguments of `/arm/{joint}/shaper/active`: type (`none` without one), wn, zeta, enabled.
+/// The arguments of `/arm/{joint}/shaper/active`: type (`none` without one), wn, zeta, enabled,
+/// scheduled (the design follows the pose schedule).
 fn shaper_args(s: &ActiveShaper) -> Vec<OscType> {
     vec![
         OscType::String(s.kind.map_or("none", |k| k.name()).into()),
         OscType::Float(s.wn as f32),
         OscType::Float(s.zeta as f32),
         OscType::Int(i32::from(s.enabled)),
+        OscType::Int(i32::from(s.scheduled)),
     ]
 }
 
