@@ -860,31 +860,29 @@ hold_s = 1.5
 "#;
     let protocol = write_protocol(tmp.path(), text);
     let dir = tmp.path().join("study");
-    let mut child = Command::new(BIN)
-        .args(["study", "run"])
-        .arg(&protocol)
-        .args([
-            "--subject",
-            "c1",
-            "--sim",
-            "--replies",
-            "127.0.0.1:0",
-            "--dir",
-        ])
-        .arg(&dir)
-        .env("NO_COLOR", "1")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(b"4\n3\nunshaped\n\n")
-        .unwrap();
-    ok(child.wait_with_output().unwrap());
+    let session = |input: &[u8]| {
+        let mut child = Command::new(BIN)
+            .args(["study", "run"])
+            .arg(&protocol)
+            .args([
+                "--subject",
+                "c1",
+                "--sim",
+                "--replies",
+                "127.0.0.1:0",
+                "--dir",
+            ])
+            .arg(&dir)
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        child.stdin.take().unwrap().write_all(input).unwrap();
+        ok(child.wait_with_output().unwrap())
+    };
+    session(b"4\n3\nunshaped\n\n");
     let r = rows(&dir);
     let kept = |k: &str| r.iter().find(|r| r.item == k).unwrap().value.clone();
     // The simulated mount is the built-in config's sim.mount_wn 9.62 rad/s, mount_zeta 0.094.
@@ -913,6 +911,24 @@ hold_s = 1.5
     assert_eq!(change.value["enabled"], true);
     let logged_wn = change.value["wn"].as_f64().unwrap();
     assert!((logged_wn - wn).abs() < 1e-5 * wn, "{logged_wn} vs {wn}");
+
+    // Run again: nothing is asked (no input), the kept fit is used, no block, choice or comment
+    // is played or asked again, and nothing is added to the table.
+    let again = session(b"");
+    assert!(again.contains("every block is rated"), "{again}");
+    assert_eq!(rows(&dir), r, "the table is unchanged");
+    let logs = logs(&dir);
+    assert_eq!(logs.len(), 2, "{logs:?}");
+    let second = common::read_mcap(&logs[1]);
+    let study: Vec<&str> = common::events(&second)
+        .iter()
+        .filter_map(|e| e.value["kind"].as_str())
+        .filter(|k| k.starts_with("study_") && *k != "study_session")
+        .collect();
+    assert!(
+        study.is_empty(),
+        "the second session played or asked {study:?}"
+    );
 }
 
 /// The `sh` blocks' command lines of docs/study.md, in order.

@@ -29,6 +29,11 @@ const SUBJECTS: [(i64, i64, i64); 8] = [
     (3, 12, 25),
 ];
 
+/// Subject `i`'s fitted wn (rad/s): a calibration's result, correlated like any measure.
+fn fitted_wn(i: usize) -> f64 {
+    9.5 + 0.01 * ((i * 5) % 8) as f64
+}
+
 /// Three ratings of 1 to 5 that add up to `sum` (3 to 15), largest first.
 fn ratings(sum: i64) -> [i64; 3] {
     let a = (sum - 2).min(5);
@@ -53,6 +58,9 @@ fn table() -> String {
         };
         s.push_str(&format!("p{i},choice,0,,,{choice},0\n"));
         s.push_str(&format!("p{i},subject,0,,biceps_cm,{cm},0\n"));
+        // What a calibration keeps: the fitted mode (numeric) and shaper (not).
+        s.push_str(&format!("p{i},subject,0,,fitted_wn,{},0\n", fitted_wn(i)));
+        s.push_str(&format!("p{i},subject,0,,fitted_shaper,zv,0\n"));
     }
     s
 }
@@ -165,9 +173,10 @@ fn equal_differences_from_different_sums_are_exact_ties_in_the_summary() {
         "{text}"
     );
 
-    // Spearman of comfort with the measure, both with ties, on integer mid-ranks.
-    let rho_of = |pick: fn(&(i64, i64, i64)) -> i64| {
-        let x = doubled_ranks(&SUBJECTS.iter().map(|s| s.2).collect::<Vec<_>>());
+    // Spearman of comfort with the measures (biceps with ties), on integer mid-ranks; the
+    // fitted shaper, a name, is no measure to correlate.
+    let rho_of = |measure: &[i64], pick: fn(&(i64, i64, i64)) -> i64| {
+        let x = doubled_ranks(measure);
         let y = doubled_ranks(&SUBJECTS.iter().map(pick).collect::<Vec<_>>());
         let mean = |v: &[i64]| v.iter().sum::<i64>() as f64 / v.len() as f64;
         let (mx, my) = (mean(&x), mean(&y));
@@ -180,23 +189,34 @@ fn equal_differences_from_different_sums_are_exact_ties_in_the_summary() {
         dot(&x, mx, &y, my) / (dot(&x, mx, &x, mx) * dot(&y, my, &y, my)).sqrt()
     };
     let correlations = v["correlations"].as_array().unwrap();
-    for (condition, pick) in [
-        (
-            "shaped",
-            (|s: &(i64, i64, i64)| s.0) as fn(&(i64, i64, i64)) -> i64,
-        ),
-        ("unshaped", |s| s.1),
-    ] {
-        let c = correlations
-            .iter()
-            .find(|c| c["measure"] == "biceps_cm" && c["condition"] == condition)
-            .unwrap_or_else(|| panic!("biceps_cm vs {condition} in {correlations:?}"));
-        let rho = rho_of(pick);
-        assert!(
-            (c["rho"].as_f64().unwrap() - rho).abs() < 1e-12,
-            "{c} vs {rho}"
-        );
+    let biceps: Vec<i64> = SUBJECTS.iter().map(|s| s.2).collect();
+    // In hundredths, exact.
+    let wn: Vec<i64> = (0..SUBJECTS.len())
+        .map(|i| (fitted_wn(i) * 100.0).round() as i64)
+        .collect();
+    for (measure, values) in [("biceps_cm", &biceps), ("fitted_wn", &wn)] {
+        for (condition, pick) in [
+            (
+                "shaped",
+                (|s: &(i64, i64, i64)| s.0) as fn(&(i64, i64, i64)) -> i64,
+            ),
+            ("unshaped", |s| s.1),
+        ] {
+            let c = correlations
+                .iter()
+                .find(|c| c["measure"] == measure && c["condition"] == condition)
+                .unwrap_or_else(|| panic!("{measure} vs {condition} in {correlations:?}"));
+            let rho = rho_of(values, pick);
+            assert!(
+                (c["rho"].as_f64().unwrap() - rho).abs() < 1e-12,
+                "{c} vs {rho}"
+            );
+        }
     }
+    assert!(
+        correlations.iter().all(|c| c["measure"] != "fitted_shaper"),
+        "{correlations:?}"
+    );
 }
 
 #[test]
@@ -266,4 +286,36 @@ fn bootstrap_intervals_are_the_seeded_percentile_bootstrap_of_each_estimate() {
         .unwrap();
     let text = String::from_utf8(out.stdout).unwrap();
     assert_eq!(text.matches("bootstrap [").count(), 6 + 2, "{text}");
+}
+
+#[test]
+fn bad_summary_arguments_are_refused_with_the_value_and_the_fix() {
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("ratings.csv");
+    std::fs::write(&csv, table()).unwrap();
+    let empty = tmp.path().join("empty.csv");
+    std::fs::write(&empty, format!("{}\n", thirdarm_study::table::HEADER)).unwrap();
+    for (file, args, says) in [
+        (&empty, &[][..], "no ratings in the files given"),
+        (
+            &csv,
+            &["--pair", "shaped,shaped"],
+            "--pair shaped,shaped: a condition against itself",
+        ),
+        (
+            &csv,
+            &["--pair", "shaped"],
+            "--pair shaped: expected two conditions, A,B",
+        ),
+    ] {
+        let out = Command::new(BIN)
+            .args(["study", "summary"])
+            .arg(file)
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
 }

@@ -646,6 +646,42 @@ mod tests {
         close(normal_cdf(Z_975), 0.975, 1e-12);
     }
 
+    /// 25 non-zero differences are counted exactly, 26 approximated: at the edge, differences
+    /// 1..=n, the first four negative (W+ = n(n+1)/2 - 10).
+    #[test]
+    fn the_exact_p_stops_at_25_differences() {
+        for (n, method) in [
+            (EXACT_MAX, PMethod::Exact),
+            (EXACT_MAX + 1, PMethod::Normal),
+        ] {
+            let d: Vec<f64> = (1..=n)
+                .map(|i| if i <= 4 { -(i as f64) } else { i as f64 })
+                .collect();
+            let w = wilcoxon(&d, &vec![0.0; n]).unwrap();
+            assert_eq!((w.n, w.method), (n, method));
+            let total = (n * (n + 1) / 2) as f64;
+            assert_eq!(w.w_plus, total - 10.0);
+            if method == PMethod::Exact {
+                // W+ >= total - 10 is W- <= 10: the sign patterns whose negative ranks sum to
+                // at most 10, counted by brute force over the ranks that can (1..=10).
+                let at_most_10 = (0u32..1 << 10)
+                    .filter(|m| {
+                        (0..10)
+                            .filter(|i| m >> i & 1 == 1)
+                            .map(|i| i + 1)
+                            .sum::<u32>()
+                            <= 10
+                    })
+                    .count();
+                close(w.p, 2.0 * at_most_10 as f64 / 2f64.powi(n as i32), 1e-15);
+            } else {
+                let var = (n * (n + 1) * (2 * n + 1)) as f64 / 24.0;
+                let z = (w.w_plus - total / 2.0) / var.sqrt();
+                close(w.p, 2.0 * (1.0 - normal_cdf(z)), 1e-15);
+            }
+        }
+    }
+
     #[test]
     fn spearman_is_one_for_monotone_and_the_rank_formula_without_ties() {
         let x = [1.0, 2.0, 3.0, 4.0, 5.0];
