@@ -291,6 +291,33 @@ fn a_session_against_a_running_daemon_plays_every_block_as_documented() {
             .unwrap();
         assert!((got - want).abs() < 1e-12, "{c}: {got} vs {want}");
     }
+    // The shaping each condition's moves ran, as the summary reads it from the log.
+    let designs = |c: &str| -> Vec<String> {
+        let p = v["physics"].as_array().unwrap().iter();
+        let mut p = p.filter(|p| p["condition"] == c);
+        let d = &p
+            .next()
+            .unwrap_or_else(|| panic!("{c} in {}", v["physics"]))["designs"];
+        d.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().unwrap().to_owned())
+            .collect()
+    };
+    assert_eq!(designs("zv"), ["zv 9.62/0.1"]);
+    let shaped = designs("shaped");
+    assert!(
+        !shaped.is_empty()
+            && shaped
+                .iter()
+                .all(|d| d.starts_with("zvd ") && d.ends_with(" scheduled")),
+        "{shaped:?}"
+    );
+    let unshaped = designs("unshaped");
+    assert!(
+        !unshaped.is_empty() && unshaped.iter().all(|d| d.starts_with("off (")),
+        "{unshaped:?}"
+    );
     // Each block's window in the log, in order.
     let windows = v["blocks"].as_array().unwrap();
     assert_eq!(windows.len(), 8, "{windows:?}");

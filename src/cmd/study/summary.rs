@@ -67,6 +67,9 @@ pub struct Physics {
     pub residual_peak_pct_max: f64,
     /// Mean residual RMS, % of the move's distance.
     pub residual_rms_pct: f64,
+    /// The shaping those moves ran, as `thirdarm report` labels it (`zvd 9.62/0.1 scheduled`,
+    /// `off (...)`), each once, in order of first use: what the condition really was.
+    pub designs: Vec<String>,
 }
 
 /// The physics of every condition over the blocks' windows, in condition order of first
@@ -113,6 +116,13 @@ fn physics(blocks: &[BlockWindow]) -> Result<Vec<Physics>, CmdError> {
                 residual_peak_pct: r(|x| x.peak_pct).sum::<f64>() / n,
                 residual_peak_pct_max: r(|x| x.peak_pct).fold(0.0, f64::max),
                 residual_rms_pct: r(|x| x.rms_pct).sum::<f64>() / n,
+                designs: moves.iter().fold(Vec::new(), |mut seen, m| {
+                    let label = m.shaping.label();
+                    if !seen.contains(&label) {
+                        seen.push(label);
+                    }
+                    seen
+                }),
             }
         })
         .collect())
@@ -192,18 +202,19 @@ fn print_physics(p: &[Physics]) {
         return;
     }
     println!(
-        "\nphysics per condition (the moves of its blocks, from the logs):\n{:<16} {:>5} {:>10} {:>22} {:>12}",
+        "\nphysics per condition (the moves of its blocks, from the logs):\n{:<16} {:>5} {:>10} {:>22} {:>12}  shaping",
         "condition", "moves", "penalty s", "residual peak % (max)", "residual rms %"
     );
     for c in p {
         println!(
-            "{:<16} {:>5} {:>10.3} {:>13.2} ({:>6.2}) {:>12.2}",
+            "{:<16} {:>5} {:>10.3} {:>13.2} ({:>6.2}) {:>12.2}  {}",
             c.condition,
             c.moves,
             c.penalty_s,
             c.residual_peak_pct,
             c.residual_peak_pct_max,
-            c.residual_rms_pct
+            c.residual_rms_pct,
+            c.designs.join(", ")
         );
     }
 }
