@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use crate::cmd;
+use crate::outcome::CmdResult;
 
 /// thirdarm: shaped, vibration-free control of a wearable Dynamixel arm from OSC music software.
 ///
@@ -43,37 +44,10 @@ enum Command {
     Physics(cmd::physics::Args),
 }
 
-/// How a subcommand failed, which decides the exit code.
-#[derive(Debug)]
-pub enum CmdError {
-    /// The user's input is invalid (a value out of range, a bad file): exit 2.
-    Invalid(String),
-    /// A diagnostic that already says where, compiler style (`file:line:col: message`):
-    /// printed as it is, exit 2.
-    Diagnostic(String),
-    /// The job itself failed (I/O, hardware): exit 1.
-    Failed(anyhow::Error),
-}
-
-impl From<anyhow::Error> for CmdError {
-    fn from(e: anyhow::Error) -> Self {
-        CmdError::Failed(e)
-    }
-}
-
-impl From<std::io::Error> for CmdError {
-    fn from(e: std::io::Error) -> Self {
-        CmdError::Failed(e.into())
-    }
-}
-
-/// What every subcommand returns.
-pub type CmdResult = Result<(), CmdError>;
-
 /// Parse the command line, run the subcommand, map its outcome to an exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    let result: CmdResult = match cli.command {
         Command::Run(a) => cmd::run::run(a),
         Command::CheckConfig(a) => cmd::check_config::run(a),
         Command::Sim(a) => cmd::sim::run(a),
@@ -87,17 +61,6 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(CmdError::Invalid(msg)) => {
-            eprintln!("error: {msg}");
-            ExitCode::from(2)
-        }
-        Err(CmdError::Diagnostic(msg)) => {
-            eprintln!("{msg}");
-            ExitCode::from(2)
-        }
-        Err(CmdError::Failed(e)) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(1)
-        }
+        Err(e) => e.report(),
     }
 }

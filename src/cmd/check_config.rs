@@ -6,7 +6,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 use thirdarm_daemon::config::{BusPort, Config, ConfigError};
 
 /// Arguments of `thirdarm check-config`.

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 
-use crate::cli::CmdError;
+use crate::outcome::CmdError;
 use rosc::{OscMessage, OscPacket, OscType};
 
 /// How long the daemon has to confirm a condition switch.

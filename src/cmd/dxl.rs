@@ -10,8 +10,8 @@ use dynamixel::serial::{self, Serial};
 use dynamixel::table::{mx64, Register, TABLE_LEN};
 use dynamixel::transport::{Bus, BusError, PingReply};
 
-use crate::cli::{CmdError, CmdResult};
 use crate::cmd::sim::check_baud;
+use crate::outcome::{CmdError, CmdResult};
 
 /// Arguments of `thirdarm dxl`.
 #[derive(Debug, clap::Args)]

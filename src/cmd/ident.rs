@@ -10,7 +10,7 @@ use ident::extrema::{linear_trend, refined_extrema};
 use ident::read::{read_log, JointFilter, Recording};
 use ident::{identify, IdentError, Identification};
 
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 
 mod calibrate;
 use crate::plot::LineChart;

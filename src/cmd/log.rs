@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use thirdarm_log::{recover_file, Outcome, RecoverError};
 
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 
 /// Arguments of `thirdarm log`.
 #[derive(Debug, clap::Args)]

@@ -26,8 +26,8 @@ use shaper::ShaperType;
 use thirdarm_daemon::config::Config;
 use thirdarm_report::{analyse, read, Move, Report};
 
-use crate::cli::{CmdError, CmdResult};
 use crate::cmd::daemon_link::DaemonLink;
+use crate::outcome::{CmdError, CmdResult};
 
 /// Arguments of `thirdarm physics`.
 #[derive(Debug, clap::Args)]

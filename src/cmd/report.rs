@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use thirdarm_report::{analyse, read, Move, Report, Run};
 
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 use crate::plot::LineChart;
 
 /// Arguments of `thirdarm report`.

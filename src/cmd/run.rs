@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 use thirdarm_daemon::config::{Config, Override};
 use thirdarm_daemon::daemon::{Daemon, Finished, Options};
 

@@ -8,7 +8,7 @@ use shaper::{
     ShaperType, Split, StreamingShaper, DEFAULT_VTOL,
 };
 
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 use crate::plot::LineChart;
 
 /// Arguments of `thirdarm shaper`.

@@ -11,7 +11,7 @@ use dynamixel::packet::MAX_ID;
 use dynamixel::sim::{LineNoise, PtySim, SimServoConfig, SERVER_THREAD};
 use thirdarm_daemon::daemon::SIM_PRIORITY;
 
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 
 /// Arguments of `thirdarm sim`.
 #[derive(Debug, clap::Args)]
@@ -103,10 +103,10 @@ pub(crate) fn parse_ids(ids: &[u16]) -> Result<Vec<u8>, CmdError> {
 
 /// Check a baud rate: one a servo's Baud Rate register can select.
 pub(crate) fn check_baud(baud: u32) -> Result<u32, CmdError> {
-    if dynamixel::timing::baud_index(baud).is_some() {
+    if dynamixel::table::baud_index(baud).is_some() {
         Ok(baud)
     } else {
-        let valid: Vec<String> = dynamixel::timing::BAUD_RATES
+        let valid: Vec<String> = dynamixel::table::BAUD_RATES
             .iter()
             .map(u32::to_string)
             .collect();
@@ -174,7 +174,7 @@ mod tests {
 
     #[test]
     fn only_rates_a_servo_can_select_are_accepted() {
-        for &b in &dynamixel::timing::BAUD_RATES {
+        for &b in &dynamixel::table::BAUD_RATES {
             assert_eq!(check_baud(b).unwrap(), b);
         }
         let Err(CmdError::Invalid(msg)) = check_baud(1_234_567) else {

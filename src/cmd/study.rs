@@ -19,7 +19,7 @@ mod summary;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use crate::cli::CmdResult;
+use crate::outcome::CmdResult;
 
 /// Arguments of `thirdarm study`.
 #[derive(Debug, clap::Args)]

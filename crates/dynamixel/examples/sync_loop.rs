@@ -14,8 +14,8 @@ mod common;
 use dynamixel::port::Port;
 use dynamixel::serial::Serial;
 use dynamixel::sim::SimBus;
+use dynamixel::table;
 use dynamixel::table::mx64;
-use dynamixel::timing;
 use dynamixel::transport::{Bus, ReplyError};
 use std::time::Duration;
 
@@ -86,7 +86,7 @@ pub fn run<P: Clock>(
         bus.write(id, mx64::TORQUE_ENABLE, 1)?;
     }
     let mut t = bus.timing();
-    t.return_delay = timing::return_delay(0);
+    t.return_delay = table::return_delay(0);
     bus.set_timing(t);
 
     let mut goals = vec![(0u8, 0i32); ids.len()];

@@ -6,10 +6,17 @@
 
 use crate::packet::{PacketWriter, BROADCAST_ID, CRC_LEN, PREFIX_LEN, STATUS_INSTRUCTION};
 use crate::status::{ErrorField, ERR_LEN};
-use crate::{crc, timing, Error};
+use crate::{crc, Error};
 
 /// Bytes of a block besides its data: ERR, ID and CRC.
 pub const BLOCK_OVERHEAD: usize = ERR_LEN + 1 + CRC_LEN;
+
+/// Bytes of a fast sync or bulk read reply: one packet holding a block per servo, `data` bytes
+/// of register data in total (never stuffed).
+pub const fn fast_read_reply_len(servos: usize, data: usize) -> usize {
+    // Each block closes with a CRC, the last block's being the packet's own.
+    PREFIX_LEN + 1 + servos * BLOCK_OVERHEAD + data
+}
 
 /// One servo's block of a fast-read reply.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -106,7 +113,7 @@ impl<'a, I: Iterator<Item = usize>> FastBlocks<'a, I> {
 /// Emit a fast-read reply holding `blocks` into `buf`; returns the packet length.
 pub fn encode_reply(buf: &mut [u8], blocks: &[FastBlock<'_>]) -> Result<usize, Error> {
     let data = blocks.iter().map(|b| b.data.len()).sum::<usize>();
-    let total = timing::fast_read_reply_len(blocks.len(), data);
+    let total = fast_read_reply_len(blocks.len(), data);
     let length = u16::try_from(total - PREFIX_LEN).map_err(|_| Error::TooLong {
         length: total,
         max: u16::MAX as usize + PREFIX_LEN,

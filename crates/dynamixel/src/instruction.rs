@@ -29,9 +29,9 @@
 //! Every instruction knows its packet length before it is built ([`Instruction::buffer_len`]),
 //! from the formulas of [`crate::timing`].
 
-use crate::packet::PacketWriter;
+use crate::packet::{PacketWriter, MIN_PACKET_LEN};
 use crate::table::WireValue;
-use crate::{timing, Error};
+use crate::Error;
 
 /// Bytes of a start address: the parameters of a write begin with it.
 pub const ADDRESS_LEN: usize = 2;
@@ -39,6 +39,31 @@ pub const ADDRESS_LEN: usize = 2;
 pub const RANGE_LEN: usize = ADDRESS_LEN + 2;
 /// Bytes of one bulk read entry, and of a bulk write entry's head: ID, address, length.
 pub const BULK_READ_ENTRY_LEN: usize = 1 + RANGE_LEN;
+
+/// Bytes of an instruction packet with `params` parameter bytes (before byte stuffing).
+pub const fn instruction_len(params: usize) -> usize {
+    MIN_PACKET_LEN + params
+}
+
+/// Bytes of a sync read (or fast sync read) request to `servos` servos.
+pub const fn sync_read_len(servos: usize) -> usize {
+    instruction_len(RANGE_LEN + servos)
+}
+
+/// Bytes of a sync write of `data_len` bytes to each of `servos` servos.
+pub const fn sync_write_len(servos: usize, data_len: usize) -> usize {
+    instruction_len(RANGE_LEN + servos * (1 + data_len))
+}
+
+/// Bytes of a bulk read (or fast bulk read) request of `entries` ranges.
+pub const fn bulk_read_len(entries: usize) -> usize {
+    instruction_len(entries * BULK_READ_ENTRY_LEN)
+}
+
+/// Bytes of a bulk write of `entries` ranges carrying `data` bytes in total.
+pub const fn bulk_write_len(entries: usize, data: usize) -> usize {
+    instruction_len(entries * BULK_READ_ENTRY_LEN + data)
+}
 
 /// Instruction bytes.
 pub mod code {
@@ -607,24 +632,20 @@ impl<'a> Instruction<'a> {
     /// can hold that pattern: a multi-turn goal of -131073, say).
     pub fn buffer_len(&self) -> usize {
         match *self {
-            Instruction::Ping | Instruction::Action | Instruction::Reboot => {
-                timing::instruction_len(0)
-            }
-            Instruction::Read { .. } => timing::instruction_len(RANGE_LEN),
+            Instruction::Ping | Instruction::Action | Instruction::Reboot => instruction_len(0),
+            Instruction::Read { .. } => instruction_len(RANGE_LEN),
             Instruction::Write { data, .. } | Instruction::RegWrite { data, .. } => {
-                timing::instruction_len(ADDRESS_LEN + data.len())
+                instruction_len(ADDRESS_LEN + data.len())
             }
-            Instruction::FactoryReset(_) => timing::instruction_len(1),
-            Instruction::ClearMultiTurn => timing::instruction_len(1 + CLEAR_KEY.len()),
-            Instruction::ControlTableBackup(_) => timing::instruction_len(1 + BACKUP_KEY.len()),
+            Instruction::FactoryReset(_) => instruction_len(1),
+            Instruction::ClearMultiTurn => instruction_len(1 + CLEAR_KEY.len()),
+            Instruction::ControlTableBackup(_) => instruction_len(1 + BACKUP_KEY.len()),
             Instruction::SyncRead { ids, .. } | Instruction::FastSyncRead { ids, .. } => {
-                timing::sync_read_len(ids.len())
+                sync_read_len(ids.len())
             }
-            Instruction::SyncWrite(s) => timing::sync_write_len(s.servos(), usize::from(s.length)),
-            Instruction::BulkRead(b) | Instruction::FastBulkRead(b) => {
-                timing::bulk_read_len(b.entries())
-            }
-            Instruction::BulkWrite(b) => timing::bulk_write_len(b.entries(), b.data_len()),
+            Instruction::SyncWrite(s) => sync_write_len(s.servos(), usize::from(s.length)),
+            Instruction::BulkRead(b) | Instruction::FastBulkRead(b) => bulk_read_len(b.entries()),
+            Instruction::BulkWrite(b) => bulk_write_len(b.entries(), b.data_len()),
         }
     }
 
@@ -773,7 +794,7 @@ mod tests {
             .unwrap();
         assert_eq!(&a[..na], &b[..nb]);
         // -131073 is FF FD FF FF: stuffed once.
-        assert_eq!(na, timing::sync_write_len(2, 4) + 1);
+        assert_eq!(na, sync_write_len(2, 4) + 1);
     }
 
     #[test]

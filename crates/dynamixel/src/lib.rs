@@ -52,7 +52,7 @@
 //! let goals = SyncWrite::from_values(116, &[(1, 2048i32), (2, 1024)], &mut scratch).unwrap();
 //! let n = Instruction::SyncWrite(goals).emit(dynamixel::BROADCAST_ID, &mut buf).unwrap();
 //! assert_eq!(&buf[..4], &dynamixel::packet::HEADER);
-//! assert_eq!(n, dynamixel::timing::sync_write_len(2, 4));
+//! assert_eq!(n, dynamixel::instruction::sync_write_len(2, 4));
 //! // 24 bytes take 240 us on the wire at 1 Mbps.
 //! assert_eq!(dynamixel::timing::wire_time(n, 1_000_000).as_micros(), 240);
 //! ```

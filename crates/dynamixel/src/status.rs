@@ -1,13 +1,18 @@
 //! Status (reply) packets: `55 | ERR | params`, with the ERR byte typed as an alert flag apart
 //! from an error number.
 
-use crate::packet::{PacketWriter, STATUS_INSTRUCTION};
-use crate::{timing, Error};
+use crate::packet::{PacketWriter, MIN_PACKET_LEN, STATUS_INSTRUCTION};
+use crate::Error;
 
 /// Bytes of a status body before its parameters: the ERR byte.
 pub const ERR_LEN: usize = 1;
 /// Parameter bytes of a ping's reply: model number (2) and firmware version (1).
 pub const PING_PARAMS_LEN: usize = 3;
+
+/// Bytes of a status packet with `params` parameter bytes (before byte stuffing).
+pub const fn status_len(params: usize) -> usize {
+    MIN_PACKET_LEN + ERR_LEN + params
+}
 
 /// The error number in bits 0-6 of a status packet's ERR byte.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -142,7 +147,7 @@ impl<'a> Status<'a> {
 
     /// Bytes of the packet before byte stuffing (smoltcp's `buffer_len`).
     pub fn buffer_len(&self) -> usize {
-        timing::status_len(self.params.len())
+        status_len(self.params.len())
     }
 
     /// Emit into `buf`, stuffed; returns the packet length.

@@ -31,6 +31,7 @@
 use core::f64::consts::PI;
 use core::fmt;
 use core::marker::PhantomData;
+use core::time::Duration;
 
 #[macro_use]
 mod layout;
@@ -513,6 +514,35 @@ impl fmt::Display for UnitError {
 
 #[cfg(feature = "std")]
 impl std::error::Error for UnitError {}
+
+/// The unit of the Return Delay Time register (address 9).
+pub const RETURN_DELAY_UNIT: Duration = Duration::from_micros(2);
+
+/// The baud rates of an MX-64(2.0), ascending; the Baud Rate register (address 8) holds the
+/// index of the rate in this list.
+pub const BAUD_RATES: [u32; 8] = [
+    9_600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000,
+];
+
+/// The rate a Baud Rate register value selects, if it is one.
+pub const fn baud_from_index(index: u8) -> Option<u32> {
+    let i = index as usize;
+    if i < BAUD_RATES.len() {
+        Some(BAUD_RATES[i])
+    } else {
+        None
+    }
+}
+
+/// The Baud Rate register value for `baud`, if a servo supports that rate.
+pub fn baud_index(baud: u32) -> Option<u8> {
+    BAUD_RATES.iter().position(|&b| b == baud).map(|i| i as u8)
+}
+
+/// The Return Delay Time a register value gives.
+pub const fn return_delay(register: u8) -> Duration {
+    Duration::from_micros(RETURN_DELAY_UNIT.as_micros() as u64 * register as u64)
+}
 
 /// Radians per tick.
 pub const RAD_PER_TICK: f64 = 2.0 * PI / TICKS_PER_REV;

@@ -1,19 +1,17 @@
 //! Bus time: the one place that says how long a byte, a packet and a servo's answer take.
 //!
 //! The transport's deadlines, the simulator's reply schedule and a host's bus budget all ask
-//! this module, so they cannot drift apart. Packet lengths are derived from the codec's layout
-//! constants ([`crate::packet`], [`crate::instruction`], [`crate::status`]); the typed packets'
-//! `buffer_len` methods call the functions here. Everything is `no_std`.
+//! this module, so they cannot drift apart. It is built on the codec, never the reverse: packet
+//! lengths are where the packets are ([`crate::instruction::sync_read_len`],
+//! [`crate::status::status_len`], [`crate::fast_read::fast_read_reply_len`]), and the register
+//! units (baud rates, the Return Delay Time's unit) are in [`crate::table`]. Everything is
+//! `no_std`.
 //!
 //! The model (docs/reference.md, *Timing on the wire*): 8N1 framing, so a byte is 10 bits on the wire;
 //! a servo starts its reply a firmware turnaround plus its Return Delay Time after the last byte
 //! of the request; replies to a sync or bulk read follow one another in request order.
 
-use crate::fast_read::BLOCK_OVERHEAD;
-use crate::instruction::{BULK_READ_ENTRY_LEN, RANGE_LEN};
-use crate::packet::{MIN_PACKET_LEN, PREFIX_LEN};
-use crate::status::ERR_LEN;
-use crate::table::mx64;
+use crate::table::{mx64, return_delay};
 use core::time::Duration;
 
 /// Bits on the wire per byte: start bit, 8 data bits, stop bit (8N1).
@@ -23,76 +21,10 @@ pub const BITS_PER_BYTE: u64 = 10;
 /// Time (about 50 us on an MX-64(2.0)).
 pub const TURNAROUND: Duration = Duration::from_micros(50);
 
-/// The unit of the Return Delay Time register (address 9).
-pub const RETURN_DELAY_UNIT: Duration = Duration::from_micros(2);
-
-/// The baud rates of an MX-64(2.0), ascending; the Baud Rate register (address 8) holds the
-/// index of the rate in this list.
-pub const BAUD_RATES: [u32; 8] = [
-    9_600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000,
-];
-
-/// The rate a Baud Rate register value selects, if it is one.
-pub const fn baud_from_index(index: u8) -> Option<u32> {
-    let i = index as usize;
-    if i < BAUD_RATES.len() {
-        Some(BAUD_RATES[i])
-    } else {
-        None
-    }
-}
-
-/// The Baud Rate register value for `baud`, if a servo supports that rate.
-pub fn baud_index(baud: u32) -> Option<u8> {
-    BAUD_RATES.iter().position(|&b| b == baud).map(|i| i as u8)
-}
-
-/// The Return Delay Time a register value gives.
-pub const fn return_delay(register: u8) -> Duration {
-    Duration::from_micros(RETURN_DELAY_UNIT.as_micros() as u64 * register as u64)
-}
-
 /// Time `bytes` take on the wire at `baud` (rounded up to the nanosecond).
 pub const fn wire_time(bytes: usize, baud: u32) -> Duration {
     let baud = if baud == 0 { 1 } else { baud as u64 };
     Duration::from_nanos((bytes as u64 * BITS_PER_BYTE * 1_000_000_000).div_ceil(baud))
-}
-
-/// Bytes of an instruction packet with `params` parameter bytes (before byte stuffing).
-pub const fn instruction_len(params: usize) -> usize {
-    MIN_PACKET_LEN + params
-}
-
-/// Bytes of a status packet with `params` parameter bytes (before byte stuffing).
-pub const fn status_len(params: usize) -> usize {
-    instruction_len(ERR_LEN + params)
-}
-
-/// Bytes of a sync read (or fast sync read) request to `servos` servos.
-pub const fn sync_read_len(servos: usize) -> usize {
-    instruction_len(RANGE_LEN + servos)
-}
-
-/// Bytes of a sync write of `data_len` bytes to each of `servos` servos.
-pub const fn sync_write_len(servos: usize, data_len: usize) -> usize {
-    instruction_len(RANGE_LEN + servos * (1 + data_len))
-}
-
-/// Bytes of a bulk read (or fast bulk read) request of `entries` ranges.
-pub const fn bulk_read_len(entries: usize) -> usize {
-    instruction_len(entries * BULK_READ_ENTRY_LEN)
-}
-
-/// Bytes of a bulk write of `entries` ranges carrying `data` bytes in total.
-pub const fn bulk_write_len(entries: usize, data: usize) -> usize {
-    instruction_len(entries * BULK_READ_ENTRY_LEN + data)
-}
-
-/// Bytes of a fast sync or bulk read reply: one packet holding a block per servo, `data` bytes
-/// of register data in total (never stuffed).
-pub const fn fast_read_reply_len(servos: usize, data: usize) -> usize {
-    // Each block closes with a CRC, the last block's being the packet's own.
-    PREFIX_LEN + 1 + servos * BLOCK_OVERHEAD + data
 }
 
 /// The parts of a transaction's time besides the wire time.
@@ -153,9 +85,14 @@ impl Timing {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::instruction::{BulkWrite, BulkWriteEntry, Instruction, SyncWrite};
+    use crate::fast_read::fast_read_reply_len;
+    use crate::instruction::{
+        bulk_read_len, bulk_write_len, instruction_len, sync_read_len, sync_write_len, BulkWrite,
+        BulkWriteEntry, Instruction, SyncWrite,
+    };
     use crate::packet::BROADCAST_ID;
-    use crate::status::{ErrorField, Status};
+    use crate::status::{status_len, ErrorField, Status};
+    use crate::table::{baud_from_index, baud_index, BAUD_RATES};
 
     #[test]
     fn wire_times_of_the_reference_table() {

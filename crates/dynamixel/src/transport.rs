@@ -23,9 +23,9 @@ use crate::packet::BROADCAST_ID;
 use crate::port::Port;
 #[cfg(feature = "serialport")]
 use crate::serial::{latency_timer, Serial};
+use crate::status::status_len;
 use crate::status::{ErrorNumber, PING_PARAMS_LEN};
-use crate::table::{mx64, Register, WireValue};
-use crate::timing::{self, status_len};
+use crate::table::{mx64, return_delay, Register, WireValue};
 use std::io;
 #[cfg(feature = "serialport")]
 use std::path::Path;
@@ -506,7 +506,7 @@ impl<P: Port> Bus<P> {
     /// scheduler, which is no hot path.
     pub fn scan_silence(&self) -> Duration {
         let slowest = Timing {
-            return_delay: timing::return_delay(mx64::RETURN_DELAY_TIME.range.max() as u8),
+            return_delay: return_delay(mx64::RETURN_DELAY_TIME.range.max() as u8),
             ..self.timing
         };
         let ping = Instruction::Ping.buffer_len();

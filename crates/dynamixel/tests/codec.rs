@@ -90,7 +90,7 @@ fn every_vector_decodes_and_re_encodes_byte_for_byte() {
                 assert_eq!(blocks.len(), 3, "{}", v.name);
                 let data = blocks.iter().map(|b| b.data.len()).sum();
                 assert_eq!(
-                    dynamixel::timing::fast_read_reply_len(blocks.len(), data),
+                    dynamixel::fast_read::fast_read_reply_len(blocks.len(), data),
                     v.bytes.len(),
                     "{}",
                     v.name

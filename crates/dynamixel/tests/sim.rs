@@ -472,8 +472,10 @@ fn a_new_id_takes_effect_at_once() {
 /// read that ends before that times out at its deadline, and unread stale bytes are discarded.
 #[test]
 fn the_bus_as_a_port_delivers_replies_on_the_virtual_clock() {
+    use dynamixel::instruction::instruction_len;
     use dynamixel::port::Port;
-    use dynamixel::timing::{instruction_len, status_len, wire_time, Timing};
+    use dynamixel::status::status_len;
+    use dynamixel::timing::{wire_time, Timing};
     let mut b = bus(&[1]);
     let mut buf = [0u8; 16];
     let n = Instruction::Ping.emit(1, &mut buf).unwrap();

@@ -1,12 +1,14 @@
 //! The transport: its logic over the simulated bus as a [`Port`] on the virtual clock (exact
 //! deadlines, no pty, no sleeps), and what needs a real serial port over a pseudo-terminal.
 
+use dynamixel::instruction;
 use dynamixel::instruction::{BulkReadEntry, BulkWriteEntry};
 use dynamixel::port::Port;
 use dynamixel::serial::Serial;
 use dynamixel::sim::{PtySim, PtySimHandle, SimBus, SimServoConfig};
+use dynamixel::status::status_len;
 use dynamixel::table::{mx64, HardwareError};
-use dynamixel::timing::{self, status_len};
+use dynamixel::timing;
 use dynamixel::transport::{Bus, BusError, ReplyError, Timing};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -136,7 +138,7 @@ fn a_ping_takes_its_bus_time_on_the_virtual_clock() {
     let mut bus = sim_bus(&[1]);
     let t0 = bus.port().now();
     bus.ping(1).unwrap();
-    let busy = Timing::default().bus_time(BAUD, timing::instruction_len(0), 1, status_len(3));
+    let busy = Timing::default().bus_time(BAUD, instruction::instruction_len(0), 1, status_len(3));
     assert_eq!(bus.port().now() - t0, busy);
     assert_eq!(busy, Duration::from_micros(100 + 50 + 500 + 140));
 }
@@ -145,7 +147,7 @@ fn a_ping_takes_its_bus_time_on_the_virtual_clock() {
 fn a_silent_servo_times_out_at_its_deadline_on_the_virtual_clock() {
     let mut bus = sim_bus(&[1, 2, 3, 4]);
     bus.port_mut().set_silent(3, true);
-    let deadline = bus.deadline(timing::instruction_len(0), 1, status_len(3));
+    let deadline = bus.deadline(instruction::instruction_len(0), 1, status_len(3));
     let t0 = bus.port().now();
     let e = bus.ping(3).unwrap_err();
     assert!(
@@ -158,7 +160,7 @@ fn a_silent_servo_times_out_at_its_deadline_on_the_virtual_clock() {
     // In a sync read the others still answer, each with its own result, and the read ends at
     // the deadline.
     let ids = [1, 2, 3, 4];
-    let deadline = bus.deadline(timing::sync_read_len(4), 4, 4 * status_len(4));
+    let deadline = bus.deadline(instruction::sync_read_len(4), 4, 4 * status_len(4));
     let t0 = bus.port().now();
     let r = bus.sync_read(mx64::PRESENT_POSITION, &ids).unwrap();
     assert_eq!(bus.port().now() - t0, deadline);
@@ -173,7 +175,8 @@ fn a_silent_servo_times_out_at_its_deadline_on_the_virtual_clock() {
     let t0 = bus.port().now();
     let r = bus.sync_read(mx64::PRESENT_POSITION, &ids).unwrap();
     assert!(r.iter().all(|x| x.is_ok()), "{r:?}");
-    let busy = Timing::default().bus_time(BAUD, timing::sync_read_len(4), 4, 4 * status_len(4));
+    let busy =
+        Timing::default().bus_time(BAUD, instruction::sync_read_len(4), 4, 4 * status_len(4));
     assert_eq!(bus.port().now() - t0, busy);
 }
 
@@ -314,7 +317,7 @@ fn a_started_read_is_gathered_at_later_polls_and_writes_wait_only_for_the_wire()
 
     let start = bus.port().now();
     bus.start_sync_read(addr, len, &ids).unwrap();
-    let request = timing::sync_read_len(3);
+    let request = instruction::sync_read_len(3);
     // Sending took the request's wire time on the simulated wire, nothing more.
     assert_eq!(bus.port().now() - start, timing::wire_time(request, BAUD));
     assert!(bus.read_pending());
@@ -326,7 +329,7 @@ fn a_started_read_is_gathered_at_later_polls_and_writes_wait_only_for_the_wire()
     // The next goals go out once the replies are off the wire: their bus time, no latency.
     let busy = t.bus_time(BAUD, request, 3, 3 * status_len(4));
     bus.sync_write(mx64::GOAL_POSITION, &goals).unwrap();
-    let write = timing::wire_time(timing::sync_write_len(3, 4), BAUD);
+    let write = timing::wire_time(instruction::sync_write_len(3, 4), BAUD);
     assert_eq!(bus.port().now() - start, busy + write);
     assert!(
         busy + write < busy + latency,
@@ -360,7 +363,7 @@ fn a_started_read_gives_up_on_a_missing_reply_at_its_deadline() {
     let start = bus.port().now();
     bus.start_sync_read(mx64::PRESENT_POSITION.address, 4, &ids)
         .unwrap();
-    let request = timing::sync_read_len(3);
+    let request = instruction::sync_read_len(3);
     let wait = bus.deadline(request, 3, 3 * status_len(4));
     let (mut data, mut res) = ([0u8; 12], [Err(ReplyError::Timeout(Duration::ZERO)); 3]);
     bus.port_mut()
@@ -415,7 +418,7 @@ fn a_silent_servo_is_reported_within_its_deadline_over_a_pty() {
     let (h, link) = sim("silent", &[1, 2, 3, 4]);
     let mut bus = Bus::open(&link, BAUD).unwrap();
     h.set_silent(3, true);
-    let deadline = bus.deadline(timing::instruction_len(0), 1, status_len(3));
+    let deadline = bus.deadline(instruction::instruction_len(0), 1, status_len(3));
     let (took, e) = fastest(|| bus.ping(3).unwrap_err());
     assert!(
         matches!(
@@ -436,7 +439,7 @@ fn a_silent_servo_is_reported_within_its_deadline_over_a_pty() {
         usb_allowance: Duration::from_millis(10),
         ..Timing::default()
     });
-    let deadline = bus.deadline(timing::sync_read_len(4), 4, 4 * status_len(4));
+    let deadline = bus.deadline(instruction::sync_read_len(4), 4, 4 * status_len(4));
     assert!(deadline < Duration::from_millis(15));
     let (took, r) = fastest(|| {
         bus.sync_read(mx64::PRESENT_POSITION, &[1, 2, 3, 4])

@@ -3,20 +3,8 @@
 use serde::Serialize;
 
 use crate::error::IdentError;
+use crate::mode::ModeFit;
 use crate::{logdec, nls};
-
-/// A mode estimate from one record, with standard errors when the method gives them.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct ModeFit {
-    /// Natural frequency (rad/s).
-    pub wn: f64,
-    /// Damping ratio.
-    pub zeta: f64,
-    /// Standard error of `wn` (rad/s).
-    pub wn_std: Option<f64>,
-    /// Standard error of `zeta`.
-    pub zeta_std: Option<f64>,
-}
 
 /// How a segment is fitted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]

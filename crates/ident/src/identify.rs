@@ -4,7 +4,8 @@
 use serde::Serialize;
 
 use crate::error::IdentError;
-use crate::estimate::{Method, ModeFit};
+use crate::estimate::Method;
+use crate::mode::ModeFit;
 use crate::nls::{self, NlsFit};
 use crate::read::{Recording, Series, Truncation};
 use crate::recommend::{recommend, Recommendation};
@@ -234,8 +235,12 @@ pub fn identify(
                 .map(|s| ModeFit {
                     wn: s.wn,
                     zeta: s.zeta,
-                    wn_std: s.wn_ci95.map(|c| (c[1] - c[0]) / (2.0 * nls::Z95)),
-                    zeta_std: s.zeta_ci95.map(|c| (c[1] - c[0]) / (2.0 * nls::Z95)),
+                    wn_std: s
+                        .wn_ci95
+                        .map(|c| (c[1] - c[0]) / (2.0 * crate::uncertainty::Z95)),
+                    zeta_std: s
+                        .zeta_ci95
+                        .map(|c| (c[1] - c[0]) / (2.0 * crate::uncertainty::Z95)),
                 })
                 .collect();
             let (wn, zeta) = pool_modes(&fits)?;

@@ -13,6 +13,7 @@ pub mod identify;
 pub mod lag;
 pub mod linreg;
 pub mod logdec;
+pub mod mode;
 pub mod nls;
 pub mod read;
 pub mod recommend;

@@ -4,9 +4,9 @@
 use std::f64::consts::{PI, TAU};
 
 use crate::error::IdentError;
-use crate::estimate::ModeFit;
 use crate::extrema::{linear_trend, raw_extrema, refined_extrema, Extremum};
 use crate::linreg::fit_line;
+use crate::mode::ModeFit;
 use crate::spectrum::peak_frequency;
 
 /// The seed paper's conversion (Table 1; docs/reference.md, *Mount model*):

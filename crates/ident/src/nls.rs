@@ -9,13 +9,10 @@
 use nalgebra::{Matrix6, Vector6};
 
 use crate::error::IdentError;
-use crate::estimate::ModeFit;
 use crate::extrema::{linear_trend, refined_extrema};
 use crate::logdec;
+use crate::mode::ModeFit;
 use crate::uncertainty::{inflation, lag1_autocorrelation};
-
-/// Standard normal quantile of a two-sided 95 % interval.
-pub const Z95: f64 = 1.959_963_984_540_054;
 
 /// A converged fit.
 #[derive(Debug, Clone, PartialEq)]

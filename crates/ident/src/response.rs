@@ -13,7 +13,7 @@ use nalgebra::{Dyn, Matrix, OMatrix, OVector, Owned, Vector4, U4};
 use shaper::{Hold, SecondOrder};
 
 use crate::error::IdentError;
-use crate::estimate::ModeFit;
+use crate::mode::ModeFit;
 use crate::read::Series;
 use crate::uncertainty::{inflation, lag1_autocorrelation};
 

@@ -17,8 +17,8 @@ use shaper::ShaperType;
 use crate::error::IdentError;
 use crate::identify::{Identification, SegmentResult};
 use crate::linreg::fit_line;
-use crate::nls::Z95;
 use crate::read::Recording;
+use crate::uncertainty::Z95;
 use crate::uncertainty::{pool, Pooled};
 
 /// Segments whose followed joint's angle differs by less than this (rad) are at one pose.

@@ -3,8 +3,10 @@
 
 use serde::Serialize;
 
-use crate::estimate::ModeFit;
-use crate::nls::Z95;
+use crate::mode::ModeFit;
+
+/// Standard normal quantile of a two-sided 95 % interval.
+pub const Z95: f64 = 1.959_963_984_540_054;
 
 /// Lag-1 autocorrelation of a residual series (0 for fewer than 3 values or no variance).
 pub fn lag1_autocorrelation(r: &[f64]) -> f64 {

@@ -5,8 +5,8 @@
 //! The series are generated in memory (the MCAP round trip is tested in `log_round_trip.rs`).
 
 use ident::estimate::Method;
-use ident::nls;
 use ident::synth::Ringing;
+use ident::uncertainty;
 
 const WN: f64 = 7.82;
 const ZETA: f64 = 0.098;
@@ -42,8 +42,8 @@ fn run(method: Method, rate: f64, offset: f64, drift: f64) -> Stats {
         wn.push(100.0 * (f.wn / WN - 1.0));
         zeta.push(100.0 * (f.zeta / ZETA - 1.0));
         if let (Some(sw), Some(sz)) = (f.wn_std, f.zeta_std) {
-            wn_in += u32::from((f.wn - WN).abs() <= nls::Z95 * sw);
-            zeta_in += u32::from((f.zeta - ZETA).abs() <= nls::Z95 * sz);
+            wn_in += u32::from((f.wn - WN).abs() <= uncertainty::Z95 * sw);
+            zeta_in += u32::from((f.zeta - ZETA).abs() <= uncertainty::Z95 * sz);
         }
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;

@@ -18,46 +18,12 @@ use core::str::FromStr;
 
 use libm::{cbrt, cos, exp, sin, sqrt};
 
-use crate::error::{check_damping, check_frequency, ShaperError};
+use crate::error::{ShaperError, UnknownName};
 use crate::impulses::Impulses;
+use crate::limits::{check_damping, check_frequency, DampingRange};
 
 /// Default vibration tolerance of the extra-insensitive designs (5 %).
 pub const DEFAULT_VTOL: f64 = 0.05;
-
-/// The damping ratios a design (or a model) accepts: `[0, max)`, or `[0, max]` when `inclusive`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DampingRange {
-    /// The largest damping ratio, accepted or not by `inclusive`.
-    pub max: f64,
-    /// Whether `max` itself is accepted.
-    pub inclusive: bool,
-}
-
-impl DampingRange {
-    /// Every underdamped or undamped mode, `[0, 1)`: what the closed forms cover.
-    pub const UNDERDAMPED: DampingRange = DampingRange {
-        max: 1.0,
-        inclusive: false,
-    };
-
-    /// `[0, max]`: a curve fit's published range.
-    const fn up_to(max: f64) -> DampingRange {
-        DampingRange {
-            max,
-            inclusive: true,
-        }
-    }
-
-    /// Whether `zeta` lies in the range (NaN does not).
-    pub fn contains(self, zeta: f64) -> bool {
-        let below = if self.inclusive {
-            zeta <= self.max
-        } else {
-            zeta < self.max
-        };
-        zeta.is_finite() && zeta >= 0.0 && below
-    }
-}
 
 /// What a design promises at its design point, which decides whether it takes a tolerance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -190,6 +156,17 @@ shaper_types! {
 impl ShaperType {
     /// The accepted names, comma-separated, for error messages and help texts.
     pub const NAMES: Names = Names { only: None };
+
+    /// Every type's name, in table order: what the message about a refused name lists.
+    const NAME_LIST: [&'static str; ROWS.len()] = {
+        let mut names = [""; ROWS.len()];
+        let mut i = 0;
+        while i < ROWS.len() {
+            names[i] = ROWS[i].name;
+            i += 1;
+        }
+        names
+    };
 
     const fn row(self) -> &'static Row {
         &ROWS[self as usize]
@@ -487,7 +464,10 @@ impl FromStr for ShaperType {
         ShaperType::ALL
             .into_iter()
             .find(|k| k.name().eq_ignore_ascii_case(t))
-            .ok_or(ShaperError::UnknownType(UnknownName::new(t)))
+            .ok_or(ShaperError::UnknownType(UnknownName::new(
+                t,
+                &ShaperType::NAME_LIST,
+            )))
     }
 }
 
@@ -511,41 +491,5 @@ impl fmt::Display for Names {
             f.write_str(kind.name())?;
         }
         Ok(())
-    }
-}
-
-/// A rejected shaper name, kept inline (no allocation) and cut to 32 bytes, for the error message.
-#[derive(Clone, Copy, PartialEq, Eq)]
-pub struct UnknownName {
-    buf: [u8; 32],
-    len: usize,
-}
-
-impl UnknownName {
-    fn new(s: &str) -> Self {
-        let mut len = s.len().min(32);
-        while !s.is_char_boundary(len) {
-            len -= 1;
-        }
-        let mut buf = [0; 32];
-        buf[..len].copy_from_slice(&s.as_bytes()[..len]);
-        UnknownName { buf, len }
-    }
-
-    /// The (possibly shortened) name as given.
-    pub fn as_str(&self) -> &str {
-        core::str::from_utf8(&self.buf[..self.len]).unwrap_or("")
-    }
-}
-
-impl fmt::Display for UnknownName {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl fmt::Debug for UnknownName {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{:?}", self.as_str())
     }
 }

@@ -2,8 +2,6 @@
 
 use core::fmt;
 
-use crate::design::DampingRange;
-
 /// Why a model, design, sensitivity query, streaming shaper or segment list could not be built.
 ///
 /// Every variant carries the rejected value so that a tool can print one line that says what was
@@ -67,7 +65,7 @@ pub enum ShaperError {
         sum: f64,
     },
     /// A shaper type name that is not one of [`crate::ShaperType::ALL`]'s.
-    UnknownType(crate::design::UnknownName),
+    UnknownType(UnknownName),
     /// A sample rate that is not finite or not positive (Hz).
     SampleRate {
         /// The rejected value.
@@ -156,11 +154,16 @@ impl fmt::Display for ShaperError {
             AmplitudeSum { sum } => {
                 write!(f, "impulse amplitudes sum to {sum}: they must sum to 1 (within 1e-9)")
             }
-            UnknownType(name) => write!(
-                f,
-                "unknown shaper type `{name}`: valid types are {}",
-                crate::design::ShaperType::NAMES
-            ),
+            UnknownType(name) => {
+                write!(f, "unknown shaper type `{name}`: valid types are ")?;
+                for (i, valid) in name.valid.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(", ")?;
+                    }
+                    f.write_str(valid)?;
+                }
+                Ok(())
+            }
             SampleRate { value } => {
                 write!(f, "sample rate {value} Hz is invalid: it must be finite and > 0")
             }
@@ -203,34 +206,41 @@ impl fmt::Display for ShaperError {
 
 impl core::error::Error for ShaperError {}
 
-/// Accept `value` when it is finite and strictly positive.
-pub(crate) fn positive(value: f64) -> bool {
-    value.is_finite() && value > 0.0
+/// A rejected shaper name, kept inline (no allocation) and cut to 32 bytes, for the error message.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct UnknownName {
+    buf: [u8; 32],
+    len: usize,
+    /// The names that would have been accepted, for the message.
+    valid: &'static [&'static str],
 }
 
-/// Check a natural frequency (rad/s).
-pub(crate) fn check_frequency(value: f64) -> Result<f64, ShaperError> {
-    if positive(value) {
-        Ok(value)
-    } else {
-        Err(ShaperError::Frequency { value })
+impl UnknownName {
+    /// `s`, refused because it is none of `valid`.
+    pub(crate) fn new(s: &str, valid: &'static [&'static str]) -> Self {
+        let mut len = s.len().min(32);
+        while !s.is_char_boundary(len) {
+            len -= 1;
+        }
+        let mut buf = [0; 32];
+        buf[..len].copy_from_slice(&s.as_bytes()[..len]);
+        UnknownName { buf, len, valid }
+    }
+
+    /// The (possibly shortened) name as given.
+    pub fn as_str(&self) -> &str {
+        core::str::from_utf8(&self.buf[..self.len]).unwrap_or("")
     }
 }
 
-/// Check a damping ratio against `range`, blaming `what` (the design or model) when it is outside.
-pub(crate) fn check_damping(
-    value: f64,
-    range: DampingRange,
-    what: &'static str,
-) -> Result<f64, ShaperError> {
-    if range.contains(value) {
-        Ok(value)
-    } else {
-        Err(ShaperError::Damping {
-            value,
-            max: range.max,
-            max_inclusive: range.inclusive,
-            what,
-        })
+impl fmt::Display for UnknownName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl fmt::Debug for UnknownName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:?}", self.as_str())
     }
 }

@@ -2,8 +2,8 @@
 
 use libm::{cos, exp, sin, sqrt};
 
-use crate::design::DampingRange;
 use crate::error::ShaperError;
+use crate::limits::{check_damping, check_frequency, DampingRange};
 
 /// Capacity of an [`Impulses`] list: the longest design (3-hump EI, ZVDDD) has 5 impulses; the rest
 /// is room for custom lists.
@@ -241,8 +241,8 @@ pub(crate) fn vibration_vector(
 
 /// Validate an evaluation mode: `w` finite > 0, `zeta` in `[0, 1)`.
 pub(crate) fn check_mode(w: f64, zeta: f64) -> Result<(), ShaperError> {
-    crate::error::check_frequency(w)?;
-    crate::error::check_damping(zeta, DampingRange::UNDERDAMPED, "the evaluated mode")?;
+    check_frequency(w)?;
+    check_damping(zeta, DampingRange::UNDERDAMPED, "the evaluated mode")?;
     Ok(())
 }
 

@@ -15,14 +15,16 @@
 mod design;
 mod error;
 mod impulses;
+mod limits;
 mod model;
 pub mod segments;
 pub mod sensitivity;
 mod streaming;
 
-pub use design::{DampingRange, Family, Names, ShaperType, UnknownName, DEFAULT_VTOL};
-pub use error::ShaperError;
+pub use design::{Family, Names, ShaperType, DEFAULT_VTOL};
+pub use error::{ShaperError, UnknownName};
 pub use impulses::{DesignMode, Impulses, MAX_IMPULSES};
+pub use limits::DampingRange;
 pub use model::{DiscretePlant, Hold, SecondOrder};
 pub use segments::{shaped_ramp, Segment, Segments, MAX_SEGMENTS};
 pub use sensitivity::{band, sensitivity_curve, Band};

@@ -3,9 +3,9 @@
 
 use libm::{cos, exp, sin, sqrt};
 
-use crate::design::DampingRange;
-use crate::error::{check_damping, check_frequency, ShaperError};
+use crate::error::ShaperError;
 use crate::impulses::Impulses;
+use crate::limits::{check_damping, check_frequency, positive, DampingRange};
 
 /// An underdamped (or undamped) second-order mode with unit DC gain: the arm's elastic mount.
 ///
@@ -88,7 +88,7 @@ impl SecondOrder {
 
     /// The exact discrete-time equivalent for a fixed time step `dt` (s), starting at rest at 0.
     pub fn discretize(&self, dt: f64, hold: Hold) -> Result<DiscretePlant, ShaperError> {
-        if !crate::error::positive(dt) {
+        if !positive(dt) {
             return Err(ShaperError::TimeStep { value: dt });
         }
         let (s, wd) = (self.sigma(), self.wd());

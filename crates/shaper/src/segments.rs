@@ -59,7 +59,7 @@ pub fn shaped_ramp(
     if !(distance.is_finite() && distance != 0.0) {
         return Err(ShaperError::Distance { value: distance });
     }
-    if !crate::error::positive(velocity) {
+    if !crate::limits::positive(velocity) {
         return Err(ShaperError::Velocity { value: velocity });
     }
     let ramp = distance.abs() / velocity;

@@ -268,7 +268,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> StreamingShaper<B> {
     /// A shaper at `rate` Hz running `design`, enabled, at rest at 0 (call [`Self::reset`] with the
     /// present position before the first step).
     pub fn new(buf: B, rate: f64, split: Split, design: Impulses) -> Result<Self, ShaperError> {
-        if !crate::error::positive(rate) {
+        if !crate::limits::positive(rate) {
             return Err(ShaperError::SampleRate { value: rate });
         }
         let len = buf.as_ref().len();

@@ -170,10 +170,13 @@ fn names_round_trip_and_unknown_names_list_the_valid_ones() {
     );
     assert_eq!(" ZVD ".parse::<ShaperType>().unwrap(), ShaperType::Zvd);
     let err = "zvx".parse::<ShaperType>().unwrap_err();
-    let msg = err.to_string();
-    assert!(
-        msg.contains("`zvx`") && msg.contains("2hump_ei") && msg.contains("umzv"),
-        "{msg}"
+    // The refusal lists exactly the table's names, as help texts do.
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "unknown shaper type `zvx`: valid types are {}",
+            ShaperType::NAMES
+        )
     );
     let long = "é".repeat(40);
     assert!(long

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use rosc::{OscMessage, OscPacket, OscType};
 
-use crate::cli::CmdError;
+use crate::outcome::CmdError;
 
 /// Arguments of `thirdarm ident calibrate`.
 #[derive(Debug, clap::Args)]

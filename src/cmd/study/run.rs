@@ -16,8 +16,8 @@ use thirdarm_study::table::{Kind, Progress, Row};
 use super::answers::{self, Answers, Tablet};
 use super::dir::StudyDir;
 use super::RunArgs;
-use crate::cli::{CmdError, CmdResult};
 use crate::cmd::daemon_link::{self, Active, DaemonLink};
+use crate::outcome::{CmdError, CmdResult};
 
 /// Run a session.
 pub fn run(args: RunArgs) -> CmdResult {

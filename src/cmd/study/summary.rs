@@ -17,7 +17,7 @@ use thirdarm_study::summary::{summarise, Estimate, Options, Summary};
 use thirdarm_study::table::{self, Kind, Row};
 
 use super::SummaryArgs;
-use crate::cli::{CmdError, CmdResult};
+use crate::outcome::{CmdError, CmdResult};
 use crate::plot::BarChart;
 
 /// One block's stretch of a daemon log: where the physics of its condition is to be measured.

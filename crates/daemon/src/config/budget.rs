@@ -18,8 +18,9 @@
 
 use std::time::Duration;
 
-use dynamixel::table::mx64;
+use dynamixel::table::{self, mx64};
 use dynamixel::timing::{self, Timing};
+use dynamixel::{instruction, status};
 use serde::Serialize;
 
 /// First register of the per-servo state block read at the state rate: Present Current.
@@ -37,14 +38,19 @@ fn micros(d: Duration) -> f64 {
 /// Bus time of the per-tick sync write of `servos` goal positions.
 pub fn goal_write_time(baud: u32, servos: usize) -> Duration {
     let goal = usize::from(mx64::GOAL_POSITION.size);
-    timing::wire_time(timing::sync_write_len(servos, goal), baud)
+    timing::wire_time(instruction::sync_write_len(servos, goal), baud)
 }
 
 /// Bus time of one sync read of `servos` state blocks. Without the USB allowance: that only
 /// delays when the host sees the replies, the wire is free meanwhile.
 pub fn state_read_time(baud: u32, servos: usize, t: &Timing) -> Duration {
-    let reply = timing::status_len(usize::from(STATE_BYTES));
-    t.bus_time(baud, timing::sync_read_len(servos), servos, servos * reply)
+    let reply = status::status_len(usize::from(STATE_BYTES));
+    t.bus_time(
+        baud,
+        instruction::sync_read_len(servos),
+        servos,
+        servos * reply,
+    )
 }
 
 /// Into how many groups the control loop splits the state read of `servos` servos at `rate_hz`,
@@ -165,7 +171,7 @@ impl BusLoad {
             return None;
         }
         let mut fixes = Vec::new();
-        if let Some(baud) = timing::BAUD_RATES
+        if let Some(baud) = table::BAUD_RATES
             .iter()
             .copied()
             .find(|&baud| baud > self.baud && BusLoad { baud, ..*self }.budget().fits())
@@ -386,7 +392,7 @@ mod tests {
         // At 250 Hz a tick is 4 ms: everything fits at 1 Mbps.
         assert_eq!(state_read_groups(1_000_000, 4, 250, &t), 1);
         // Every group really fits, and one group fewer would not.
-        for baud in timing::BAUD_RATES {
+        for baud in table::BAUD_RATES {
             for servos in 1..=8 {
                 let g = state_read_groups(baud, servos, 1000, &t);
                 let per = servos.div_ceil(g);

@@ -31,7 +31,7 @@ pub use budget::{
     STATE_ADDRESS, STATE_BYTES,
 };
 /// The baud rates a servo supports, for validating `bus.baud`.
-pub use dynamixel::timing::BAUD_RATES as SERVO_BAUDS;
+pub use dynamixel::table::BAUD_RATES as SERVO_BAUDS;
 pub use error::ConfigError;
 pub use overrides::Override;
 pub use shaper::{Impulses, ShaperType, DEFAULT_VTOL};

@@ -111,7 +111,7 @@ impl<P: Port> DxlLink<P> {
         };
         let configured = *self.configured.get_or_insert_with(|| bus.timing());
         let timing = if waiting {
-            let factory = dynamixel::timing::return_delay(mx64::RETURN_DELAY_TIME.default as u8);
+            let factory = dynamixel::table::return_delay(mx64::RETURN_DELAY_TIME.default as u8);
             Timing {
                 return_delay: configured.return_delay.max(factory),
                 ..configured

@@ -14,7 +14,7 @@ pub fn serial_from_args() -> Result<(Option<Bus<Serial>>, Vec<String>), BusError
         return Ok((None, args));
     }
     let path = args.remove(0);
-    let factory = dynamixel::timing::baud_from_index(mx64::BAUD_RATE.default as u8);
+    let factory = dynamixel::table::baud_from_index(mx64::BAUD_RATE.default as u8);
     let baud = match args.first().and_then(|b| b.parse().ok()) {
         Some(b) => {
             args.remove(0);

@@ -9,7 +9,6 @@ use crate::table::{
     drive_mode, mx64, operating_mode, Access, Area, ControlTable, Register, CENTER_TICK, PWM_FULL,
     RAD_PER_TICK, RAD_S_PER_VELOCITY_UNIT, RAM_START, TABLE_LEN, TICKS_PER_REV,
 };
-use crate::timing;
 use std::time::Duration;
 
 /// Physics steps per millisecond (the servo's own control period is 1 ms).
@@ -166,7 +165,7 @@ impl SimServo {
 
     /// Return Delay Time.
     pub fn return_delay(&self) -> Duration {
-        timing::return_delay(self.get(&mx64::RETURN_DELAY_TIME) as u8)
+        crate::table::return_delay(self.get(&mx64::RETURN_DELAY_TIME) as u8)
     }
 
     /// Model number and firmware version, as a ping's reply carries them.

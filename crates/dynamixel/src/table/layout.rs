@@ -37,9 +37,9 @@ macro_rules! x_series_layout {
             FIRMWARE_VERSION: u8 = ("Firmware Version", 6, R, Span(0, 255), MODEL.firmware as i64, NONE);
             /// ID.
             ID: u8 = ("ID", 7, RW, Span(0, 252), 1, NONE);
-            /// Baud rate: the index of the rate in [`crate::timing::BAUD_RATES`] (factory 57600).
-            BAUD_RATE: u8 = ("Baud Rate", 8, RW, Span(0, $crate::timing::BAUD_RATES.len() as i64 - 1), 1, NONE);
-            /// Return delay, 2 us ([`crate::timing::RETURN_DELAY_UNIT`]).
+            /// Baud rate: the index of the rate in [`crate::table::BAUD_RATES`] (factory 57600).
+            BAUD_RATE: u8 = ("Baud Rate", 8, RW, Span(0, $crate::table::BAUD_RATES.len() as i64 - 1), 1, NONE);
+            /// Return delay, 2 us ([`crate::table::RETURN_DELAY_UNIT`]).
             RETURN_DELAY_TIME: u8 = ("Return Delay Time", 9, RW, Span(0, 254), 250, RETURN_DELAY);
             /// Drive mode ([`crate::table::drive_mode`]).
             DRIVE_MODE: u8 = ("Drive Mode", 10, RW, Span(0, 5), 0, NONE);
