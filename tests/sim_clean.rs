@@ -3,8 +3,10 @@
 //! still reported. One exception, as on hardware: a stall longer than the servos' Bus Watchdog,
 //! of the simulator's thread or of the control loop (which an overloaded machine can give threads
 //! that are not real-time), stops the servos, and the daemon says so and what it cost (the notes
-//! of that moment); such errors are allowed only around a stall the simulator or the daemon's
-//! own `/stats` (`catch_up_max_ms`) measured.
+//! of that moment), and one longer than a strike's hold lets the stick skip its head (the
+//! simulated servo takes the whole stroke at once); such errors are allowed only around a stall
+//! long enough for them that the simulator or the daemon's own `/stats` (`jitter_max_us`, each
+//! second's worst wake-up) measured.
 //!
 //! The one wall-clock test of its kind: a minute, as a session on a laptop would run, paced by
 //! the wall clock but every wait bounded by a deadline.
@@ -20,8 +22,14 @@ use rosc::OscType;
 const ERROR_LEVEL: u64 = 4;
 /// The built-in config's `safety.bus_watchdog_ms`.
 const WATCHDOG: Duration = Duration::from_millis(100);
-/// What a stall past the watchdog causes: the re-arm, and strikes that did not reach the head.
-const STALL_CONSEQUENCES: [&str; 2] = ["longer than the bus watchdog", "not played"];
+/// The built-in config's shortest strike `hold_ms`.
+const SHORTEST_HOLD: Duration = Duration::from_millis(30);
+/// What a stall causes, and the shortest stall that causes it: past the watchdog the re-arm,
+/// past a strike's hold a stick that did not reach the head.
+const STALL_CONSEQUENCES: [(&str, Duration); 2] = [
+    ("longer than the bus watchdog", WATCHDOG),
+    ("not played", SHORTEST_HOLD),
+];
 
 #[test]
 fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
@@ -31,17 +39,20 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
     // 30 moves and 30 notes, one every second, alternating.
     let poses = [0.6, -0.4, 1.0, 0.2, -0.8];
     let notes = [38, 42, 46, 49, 51];
-    // Times (Unix ns) around which the simulator stalled past the watchdog.
-    let mut long_stalls: Vec<(u64, u64)> = Vec::new();
-    let (mut sampled_at, mut longest) = (unix_ns(), stalls.longest());
+    // Windows (Unix ns) around the seconds in which the simulator stalled long enough for a
+    // consequence, with the second's longest stall.
+    let mut long_stalls: Vec<(u64, u64, Duration)> = Vec::new();
+    let mut sampled_at = unix_ns();
+    stalls.take_recent_longest();
     for k in 0..60u32 {
         let due = t0 + Duration::from_secs(u64::from(k));
         std::thread::sleep(due.saturating_duration_since(Instant::now()));
         let now = unix_ns();
-        if stalls.longest() > longest.max(WATCHDOG) {
-            long_stalls.push((sampled_at - 1_000_000_000, now + 3_000_000_000));
+        let worst = stalls.take_recent_longest();
+        if worst >= SHORTEST_HOLD {
+            long_stalls.push((sampled_at - 1_000_000_000, now + 3_000_000_000, worst));
         }
-        (sampled_at, longest) = (now, stalls.longest());
+        sampled_at = now;
         let i = (k / 2) as usize % 5;
         if k % 2 == 0 {
             d.send("/arm/shoulder/angle", vec![OscType::Float(poses[i])]);
@@ -67,14 +78,17 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
     );
 
     let log = read_mcap(&f.logs[0]);
-    // The control loop's own stalls past the watchdog: where its longest catch-up grew past it.
-    let mut worst_ms = 0.0;
+    // The control loop's own stalls: each second's worst wake-up.
     for m in &log["/stats"] {
-        let ms = m.value["catch_up_max_ms"].as_f64().unwrap_or(0.0);
-        if ms > worst_ms && ms >= WATCHDOG.as_secs_f64() * 1e3 {
-            long_stalls.push((m.log_time - 2_000_000_000, m.log_time + 3_000_000_000));
+        let worst =
+            Duration::from_secs_f64(m.value["jitter_max_us"].as_f64().unwrap_or(0.0) * 1e-6);
+        if worst >= SHORTEST_HOLD {
+            long_stalls.push((
+                m.log_time - 2_000_000_000,
+                m.log_time + 3_000_000_000,
+                worst,
+            ));
         }
-        worst_ms = f64::max(worst_ms, ms);
     }
     let mut excused = Vec::new();
     let errors: Vec<&str> = log["/log"]
@@ -82,8 +96,12 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
         .filter(|m| m.log_time < clean_until && m.value["level"] == ERROR_LEVEL)
         .map(|m| (m.log_time, m.value["message"].as_str().unwrap_or("")))
         .filter(|&(t, text)| {
-            let in_stall = long_stalls.iter().any(|w| (w.0..=w.1).contains(&t));
-            let explained = in_stall && STALL_CONSEQUENCES.iter().any(|c| text.contains(c));
+            let explained = STALL_CONSEQUENCES.iter().any(|&(says, cause)| {
+                text.contains(says)
+                    && long_stalls
+                        .iter()
+                        .any(|&(from, to, stall)| stall >= cause && (from..=to).contains(&t))
+            });
             if explained {
                 excused.push(text);
             }
@@ -93,7 +111,7 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
         .collect();
     if !excused.is_empty() {
         eprintln!(
-            "{} error lines during {} stalls past the {WATCHDOG:?} watchdog: {excused:?}",
+            "{} error lines during {} stalls past a {SHORTEST_HOLD:?} hold: {excused:?}",
             excused.len(),
             long_stalls.len()
         );
@@ -121,7 +139,7 @@ fn a_minute_of_moves_and_notes_without_real_time_prints_no_error() {
         "{} error lines: {errors:?}",
         errors.len()
     );
-    if long_stalls.is_empty() {
+    if long_stalls.iter().all(|&(_, _, stall)| stall < WATCHDOG) {
         assert_eq!(before.value["timeouts"], 0, "{}", before.value);
         assert_eq!(before.value["bus_errors"], 0, "{}", before.value);
     }

@@ -64,6 +64,11 @@ struct State {
     scheduled: bool,
 }
 
+/// How long a block of `block_s = 1.2` lasts as the daemon dated its start and end on arrival: the
+/// runner holds it 1.2 s, and the two messages' delivery may differ by some ms on a loaded machine
+/// (a start 1 ms later than the end made a loaded run 1.199 s).
+const HELD: std::ops::Range<f64> = 1.19..1.5;
+
 #[test]
 fn a_session_against_a_running_daemon_plays_every_block_as_documented() {
     let _one = one_at_a_time();
@@ -200,11 +205,7 @@ fn a_session_against_a_running_daemon_plays_every_block_as_documented() {
             assert_eq!((moves, notes), (2, 1), "block {}: {within:?}", i + 1);
         }
         let held = (end - start) as f64 * 1e-9;
-        assert!(
-            (1.2..1.5).contains(&held),
-            "block {} lasted {held} s",
-            i + 1
-        );
+        assert!(HELD.contains(&held), "block {} lasted {held} s", i + 1);
     }
 
     // The shoulder's shaper in each block, from the daemon's own changes.
@@ -324,6 +325,6 @@ fn a_session_against_a_running_daemon_plays_every_block_as_documented() {
     for (w, c) in windows.iter().zip(&blocks) {
         assert_eq!(w["condition"], c.as_str());
         let held = w["end"].as_f64().unwrap() - w["start"].as_f64().unwrap();
-        assert!((1.2..1.5).contains(&held), "{w}");
+        assert!(HELD.contains(&held), "{w}");
     }
 }

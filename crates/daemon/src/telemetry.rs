@@ -13,7 +13,22 @@ use std::sync::atomic::{fence, AtomicU64, Ordering};
 use shaper::ShaperType;
 
 use crate::config::JointIndex;
-use crate::control::core::ActiveShaper;
+
+/// A joint's shaper design as the core runs it: the type (`None` = the joint has no shaper),
+/// its mode and whether shaping is on.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ActiveShaper {
+    /// The shaper type, if the joint has one.
+    pub kind: Option<ShaperType>,
+    /// Design natural frequency, rad/s (0 without a shaper).
+    pub wn: f64,
+    /// Design damping ratio (0 without a shaper).
+    pub zeta: f64,
+    /// Shaping on.
+    pub enabled: bool,
+    /// Designed by the joint's pose schedule (it follows the pose), not by a command.
+    pub scheduled: bool,
+}
 
 /// The bits stored for "no value yet / not valid".
 const INVALID: u64 = f64::NAN.to_bits();

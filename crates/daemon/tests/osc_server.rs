@@ -13,10 +13,10 @@ use rosc::{decoder, encoder, OscBundle, OscMessage, OscPacket, OscType};
 use shaper::ShaperType;
 use thirdarm_daemon::command::{Command, Timed};
 use thirdarm_daemon::config::{Config, JointIndex, Override};
-use thirdarm_daemon::control::core::ActiveShaper;
 use thirdarm_daemon::osc::reply::{ERRORS_PER_S, ERROR_BURST};
 use thirdarm_daemon::osc::timetag::from_unix_ns;
 use thirdarm_daemon::osc::{self, OscHandle, OscSink, MAX_PENDING};
+use thirdarm_daemon::telemetry::ActiveShaper;
 use thirdarm_daemon::telemetry::Telemetry;
 use thirdarm_log::{EventMsg, LinkMsg, OscInMsg};
 

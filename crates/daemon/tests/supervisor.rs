@@ -8,7 +8,8 @@ use thirdarm_daemon::command::Command;
 use thirdarm_daemon::config::Config;
 use thirdarm_daemon::control::event::{BusState, Fault, RtEvent, WaitReason};
 use thirdarm_daemon::control::fake::{FakeLink, Rig};
-use thirdarm_daemon::control::supervisor::{Phase, Report, EXIT_TIMEOUT_NS, RETRY_MS};
+use thirdarm_daemon::control::supervisor::{Phase, Report};
+use thirdarm_daemon::control::timers::{EXIT_TIMEOUT_NS, RETRY_MS};
 
 const BUILTIN_SIM: &str = include_str!("../src/config/builtin_sim.toml");
 const IDS: [u8; 4] = [1, 2, 3, 4];

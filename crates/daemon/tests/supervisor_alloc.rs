@@ -11,8 +11,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use thirdarm_daemon::command::Command;
 use thirdarm_daemon::config::{Config, MAX_JOINTS};
 use thirdarm_daemon::control::core::ControlCore;
+use thirdarm_daemon::control::drive::run_tick;
 use thirdarm_daemon::control::fake::{FakeLink, VirtualLink};
-use thirdarm_daemon::control::link::{run_tick, ServoReading};
+use thirdarm_daemon::control::link::ServoReading;
 use thirdarm_daemon::control::schedule::ClockOffset;
 use thirdarm_daemon::control::supervisor::{Phase, Report, Supervisor, SupervisorParams};
 

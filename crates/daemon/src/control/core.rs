@@ -32,7 +32,7 @@ use super::samples::SampleClock;
 use super::schedule::{Action, ClockOffset, Landing, Schedule};
 use crate::command::{Command, DesignParams, Note, ShaperDesign};
 use crate::config::{self, Config, JointIndex, ShaperSchedule, ShaperType};
-use crate::telemetry::Telemetry;
+use crate::telemetry::{ActiveShaper, Telemetry};
 
 /// The longest shaper a joint's delay line holds, s: ZVDDD (two damped periods) at the lowest
 /// design frequency the config and OSC accept, 0.5 rad/s, lasts 25 s; a longer design (heavy
@@ -48,22 +48,6 @@ pub struct JointOutput {
     pub shaped: f64,
     /// The goal sent to the servo (shaped, clamped to the limits), rad.
     pub goal: f64,
-}
-
-/// A joint's shaper design as the core runs it: the type (`None` = the joint has no shaper),
-/// its mode and whether shaping is on.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ActiveShaper {
-    /// The shaper type, if the joint has one.
-    pub kind: Option<ShaperType>,
-    /// Design natural frequency, rad/s (0 without a shaper).
-    pub wn: f64,
-    /// Design damping ratio (0 without a shaper).
-    pub zeta: f64,
-    /// Shaping on.
-    pub enabled: bool,
-    /// Designed by the joint's pose schedule (it follows the pose), not by a command.
-    pub scheduled: bool,
 }
 
 struct JointCore {

@@ -87,7 +87,7 @@ pub enum Fault {
     /// could not be written: replies may miss their deadlines.
     ReturnDelayDiffers,
     /// The servo port cannot be opened (not plugged in, no permission); tried again every
-    /// [`RETRY_MS`](super::supervisor::RETRY_MS) ms.
+    /// [`RETRY_MS`](super::timers::RETRY_MS) ms.
     PortUnavailable,
     /// A strike lifted again without its stick reaching the contact angle (the head is higher
     /// than configured, or the stick was blocked): the note was not played.
@@ -123,7 +123,7 @@ pub enum Fault {
     },
     /// Connecting waits for this servo (or, without a joint, for the bus): it is tried again
     /// from the start. Said at once, then at most once a second
-    /// ([`SAY_WAITING_MS`](super::supervisor::SAY_WAITING_MS)).
+    /// ([`SAY_WAITING_MS`](super::timers::SAY_WAITING_MS)).
     Waiting(WaitReason),
 }
 
@@ -201,7 +201,7 @@ impl Fault {
             }
             Fault::PortUnavailable => format!(
                 "cannot open the servo port (is the U2D2 plugged in?); retrying every {} ms",
-                super::supervisor::RETRY_MS
+                super::timers::RETRY_MS
             ),
             Fault::Waiting(WaitReason::NoReply) => {
                 "connecting, waiting: no answer (servo unpowered, wrong id or baud rate?)".into()

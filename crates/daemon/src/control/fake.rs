@@ -22,9 +22,10 @@ use dynamixel::sim::SimBus;
 use dynamixel::table;
 
 use super::core::ControlCore;
+use super::drive::run_tick;
 use super::dxl_link::DxlLink;
 use super::event::RtEvent;
-use super::link::{run_tick, LinkError, ServoLink, ServoReading};
+use super::link::{LinkError, ServoLink, ServoReading};
 use super::schedule::ClockOffset;
 use super::supervisor::{Phase, Report, Supervisor, SupervisorParams};
 use crate::command::Command;

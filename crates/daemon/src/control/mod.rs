@@ -4,6 +4,7 @@
 
 pub mod contact;
 pub mod core;
+pub mod drive;
 pub mod dxl_link;
 pub mod event;
 pub mod fake;
@@ -15,3 +16,4 @@ pub mod samples;
 pub mod schedule;
 pub mod supervisor;
 pub mod thread;
+pub mod timers;

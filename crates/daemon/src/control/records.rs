@@ -1,11 +1,77 @@
-//! The supervisor's reports and the loop's statistics as the logger's records: the one place the
-//! control thread meets the log's message types.
+//! What the control thread hands the logger: small `Copy` records that cross a wait-free queue
+//! without allocating, made from the supervisor's reports and the loop's statistics. The one
+//! place the control thread meets the log's message types; the logger turns them into MCAP
+//! messages.
 
 use thirdarm_log::{CommandMsg, StateMsg};
 
+use super::event::{JointIx, RtEvent};
 use super::supervisor::Report;
-use crate::logger::record::{LoopStats, RtRecord};
 use crate::loopstats::{JitterSummary, RunReport};
+
+/// One record from the control thread. Times are nanoseconds since the Unix epoch of the tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RtRecord {
+    /// A joint's command at one tick (`/joint/{name}/command`).
+    Command {
+        /// Tick time, Unix ns.
+        t_ns: u64,
+        /// Which joint.
+        joint: JointIx,
+        /// Reference, shaped angle and goal ticks.
+        msg: CommandMsg,
+    },
+    /// A joint's servo state as read from the bus (`/joint/{name}/state`).
+    State {
+        /// Tick time, Unix ns.
+        t_ns: u64,
+        /// Which joint.
+        joint: JointIx,
+        /// The decoded registers.
+        msg: StateMsg,
+    },
+    /// The control loop's counters, once a second (`/stats`, with the counters the logger
+    /// keeps itself added).
+    Stats {
+        /// Tick time, Unix ns.
+        t_ns: u64,
+        /// The statistics.
+        stats: LoopStats,
+    },
+    /// Something happened (`/events`).
+    Event {
+        /// Tick time, Unix ns.
+        t_ns: u64,
+        /// What.
+        event: RtEvent,
+    },
+}
+
+/// The control loop's part of `/stats`: only what the control thread counts, so that the record
+/// stays small (the OSC and logger counters are the logger's to add).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LoopStats {
+    /// Control ticks run since start.
+    pub ticks: u64,
+    /// Ticks the host woke a sample period or more late, since start.
+    pub late_ticks: u64,
+    /// The longest time one tick caught up since start, ms.
+    pub catch_up_max_ms: f64,
+    /// Ticks whose own work took a sample period or more, since start.
+    pub overruns: u64,
+    /// Tick wake-up lateness over the last second: median, 99th percentile, largest, us.
+    pub jitter_p50_us: f64,
+    /// See `jitter_p50_us`.
+    pub jitter_p99_us: f64,
+    /// See `jitter_p50_us`.
+    pub jitter_max_us: f64,
+    /// Failed bus transactions since start.
+    pub bus_errors: u64,
+    /// Replies that did not come in time since start.
+    pub timeouts: u64,
+    /// Late replies while the simulator's own thread stalled, since start (`--sim` only).
+    pub sim_stalls: u64,
+}
 
 /// The record of a report made at Unix time `t_ns`.
 pub fn record(t_ns: u64, report: Report) -> RtRecord {

@@ -34,13 +34,10 @@ use super::core::{ControlCore, JointOutput};
 use super::event::{BusState, Fault, JointIx, RtEvent, WaitReason};
 use super::link::{LinkError, ServoReading};
 use super::schedule::ClockOffset;
+use super::timers::{EXIT_TIMEOUT_NS, RETRY_MS, SAY_WAITING_MS};
 use crate::command::Command;
 use crate::config::Config;
 
-/// Interval between attempts to open the port while it is absent or lost, ms.
-pub const RETRY_MS: u64 = 500;
-/// Longest the exit move to the rest pose may take before torque goes off anyway, ns.
-pub const EXIT_TIMEOUT_NS: u64 = 10_000_000_000;
 /// Reports held between two [`Supervisor::poll_event`] drains besides the command reports: at
 /// most one state report per joint and a few events a tick; beyond the room made they are
 /// counted as dropped (see [`Supervisor::take_dropped`]). The command reports, one per joint
@@ -48,10 +45,6 @@ pub const EXIT_TIMEOUT_NS: u64 = 10_000_000_000;
 pub const REPORT_CAPACITY: usize = 64;
 
 const MS: u64 = 1_000_000;
-
-/// While connecting, what it waits for is said this often (ms): often enough that a console
-/// shows it is alive and why, rarely enough to read.
-pub const SAY_WAITING_MS: u64 = 1000;
 
 /// The fixed parameters of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

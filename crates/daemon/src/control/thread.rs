@@ -14,13 +14,14 @@
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
+use super::drive::run_tick;
 use super::event::{Fault, RtEvent};
-use super::link::{run_tick, ServoLink, ServoReading};
+use super::link::{ServoLink, ServoReading};
 use super::records;
 use super::supervisor::{Report, Supervisor};
 use crate::command::{Command, Timed};
 use crate::config::MAX_JOINTS;
-use crate::logger::record::RtRecord;
+use crate::control::records::RtRecord;
 use crate::loopstats::{JitterHistogram, LateWatch, RunReport};
 use crate::rt;
 use crate::telemetry::Telemetry;

@@ -30,8 +30,8 @@ use thirdarm_log::{
 };
 
 use crate::control::event::{BusState, RtEvent};
+use crate::control::records::RtRecord;
 pub use file::{Created, FileSink, McapFile};
-use record::RtRecord;
 
 /// How long the logger waits before trying a new file after a write error.
 pub const RETRY_AFTER: Duration = Duration::from_secs(5);
@@ -472,9 +472,6 @@ impl Worker {
             }
             RtRecord::State { t_ns, joint, msg } => {
                 self.write(|w| w.state(joint.into(), t_ns, &msg))
-            }
-            RtRecord::Link { t_ns, joint, angle } => {
-                self.write(|w| w.link(joint.into(), t_ns, &LinkMsg { angle }))
             }
             RtRecord::Stats { t_ns, stats } => {
                 let msg = stats.to_msg(

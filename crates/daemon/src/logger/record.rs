@@ -1,82 +1,12 @@
-//! What the control thread hands the logger: small `Copy` records that cross a wait-free queue
-//! without allocating. The logger thread turns them into the MCAP messages of `thirdarm_log`.
+//! The control thread's records ([`RtRecord`](crate::control::records::RtRecord)) turned into the MCAP messages of `thirdarm_log`:
+//! the one conversion from the real-time form to the log contract.
 
-use thirdarm_log::{CommandMsg, EventMsg, StateMsg, StatsMsg};
+use thirdarm_log::{EventMsg, StatsMsg};
 
 use crate::control::event::{JointIx, RtEvent};
-
-/// One record from the control thread. Times are nanoseconds since the Unix epoch of the tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum RtRecord {
-    /// A joint's command at one tick (`/joint/{name}/command`).
-    Command {
-        /// Tick time, Unix ns.
-        t_ns: u64,
-        /// Which joint.
-        joint: JointIx,
-        /// Reference, shaped angle and goal ticks.
-        msg: CommandMsg,
-    },
-    /// A joint's servo state as read from the bus (`/joint/{name}/state`).
-    State {
-        /// Tick time, Unix ns.
-        t_ns: u64,
-        /// Which joint.
-        joint: JointIx,
-        /// The decoded registers.
-        msg: StateMsg,
-    },
-    /// A measured link angle (`/joint/{name}/link`).
-    Link {
-        /// Measurement time, Unix ns.
-        t_ns: u64,
-        /// Which joint.
-        joint: JointIx,
-        /// Link angle, rad.
-        angle: f64,
-    },
-    /// The control loop's counters, once a second (`/stats`, with the counters the logger
-    /// keeps itself added).
-    Stats {
-        /// Tick time, Unix ns.
-        t_ns: u64,
-        /// The statistics.
-        stats: LoopStats,
-    },
-    /// Something happened (`/events`).
-    Event {
-        /// Tick time, Unix ns.
-        t_ns: u64,
-        /// What.
-        event: RtEvent,
-    },
-}
-
-/// The control loop's part of `/stats`: only what the control thread counts, so that the record
-/// stays small (the OSC and logger counters are the logger's to add).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LoopStats {
-    /// Control ticks run since start.
-    pub ticks: u64,
-    /// Ticks the host woke a sample period or more late, since start.
-    pub late_ticks: u64,
-    /// The longest time one tick caught up since start, ms.
-    pub catch_up_max_ms: f64,
-    /// Ticks whose own work took a sample period or more, since start.
-    pub overruns: u64,
-    /// Tick wake-up lateness over the last second: median, 99th percentile, largest, us.
-    pub jitter_p50_us: f64,
-    /// See `jitter_p50_us`.
-    pub jitter_p99_us: f64,
-    /// See `jitter_p50_us`.
-    pub jitter_max_us: f64,
-    /// Failed bus transactions since start.
-    pub bus_errors: u64,
-    /// Replies that did not come in time since start.
-    pub timeouts: u64,
-    /// Late replies while the simulator's own thread stalled, since start (`--sim` only).
-    pub sim_stalls: u64,
-}
+use crate::control::records::LoopStats;
+#[cfg(test)]
+use crate::control::records::RtRecord;
 
 impl LoopStats {
     /// The `/stats` message, with the counters the logger keeps.

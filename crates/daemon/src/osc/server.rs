@@ -20,7 +20,7 @@ use super::timetag::Due;
 use super::OscSink;
 use crate::command::{Command, DesignParams, Timed};
 use crate::config::{Config, IpRange, JointIndex};
-use crate::control::core::ActiveShaper;
+use crate::telemetry::ActiveShaper;
 use crate::telemetry::Telemetry;
 
 /// Most timetagged commands waiting at once; more are refused. They wait in the control core's

@@ -40,6 +40,8 @@ pub struct StallMeter {
     count: AtomicU64,
     /// Longest stall so far.
     longest_ns: AtomicU64,
+    /// Longest stall since [`StallMeter::take_recent_longest`] last looked.
+    recent_ns: AtomicU64,
     /// Per servo id, when its last reply was written (ns since the origin, plus one; 0: never).
     answered_ns: Box<[AtomicU64]>,
     /// When the host's bytes last arrived (ns since the origin, plus one; 0: never).
@@ -61,6 +63,7 @@ impl StallMeter {
             last_end_ns: AtomicU64::new(0),
             count: AtomicU64::new(0),
             longest_ns: AtomicU64::new(0),
+            recent_ns: AtomicU64::new(0),
             answered_ns: (0..=u8::MAX).map(|_| AtomicU64::new(0)).collect(),
             received_ns: AtomicU64::new(0),
         }
@@ -117,6 +120,7 @@ impl StallMeter {
         }
         self.count.fetch_add(1, Ordering::Relaxed);
         self.longest_ns.fetch_max(late, Ordering::Relaxed);
+        self.recent_ns.fetch_max(late, Ordering::Relaxed);
         // Before the next `expect_by`, so that a host that sees the new due also sees this end.
         self.last_end_ns.store(now_ns, Ordering::SeqCst);
         true
@@ -130,6 +134,13 @@ impl StallMeter {
     /// The longest stall measured so far (how late the thread woke).
     pub fn longest(&self) -> Duration {
         Duration::from_nanos(self.longest_ns.load(Ordering::Relaxed))
+    }
+
+    /// The longest stall since the last call (zero if none), forgotten once taken: a monitor
+    /// that looks once a second sees each second's worst, which [`StallMeter::longest`], the
+    /// record so far, hides once one long stall has happened.
+    pub fn take_recent_longest(&self) -> Duration {
+        Duration::from_nanos(self.recent_ns.swap(0, Ordering::Relaxed))
     }
 
     /// Whether the serving thread was stalled at some time from `since` to now: a stall that
@@ -182,6 +193,20 @@ mod tests {
         assert!(m.stalled_between(t0 + 8 * MS, t0 + 9 * MS));
         // ... one begun after it does not.
         assert!(!m.stalled_between(t0 + 8 * MS + MS / 10, t0 + 9 * MS));
+    }
+
+    #[test]
+    fn each_look_sees_the_worst_stall_since_the_last_one() {
+        let t0 = Instant::now();
+        let m = StallMeter::new(t0);
+        m.expect_by(t0 + MS);
+        assert!(m.ran_at(t0 + 8 * MS));
+        assert_eq!(m.take_recent_longest(), 7 * MS);
+        // A shorter stall after it: the record stays 7 ms, the recent worst is the new one.
+        m.expect_by(t0 + 9 * MS);
+        assert!(m.ran_at(t0 + 12 * MS));
+        assert_eq!((m.longest(), m.take_recent_longest()), (7 * MS, 3 * MS));
+        assert_eq!(m.take_recent_longest(), Duration::ZERO);
     }
 
     #[test]
