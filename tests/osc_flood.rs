@@ -11,7 +11,7 @@ use common::*;
 use proptest::prelude::Rng;
 use proptest::test_runner::{RngAlgorithm, TestRng};
 use rosc::{OscMessage, OscPacket, OscTime, OscType};
-use thirdarm_daemon::osc::MAX_PENDING;
+use thirdarm_daemon::control::schedule::HELD;
 
 /// How many datagrams the flood sends.
 const FLOOD: usize = 100_000;
@@ -376,11 +376,11 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
     std::thread::sleep(Duration::from_millis(2200));
     let flood_replies = d.drain_replies();
 
-    // Timetagged moves are held boundedly: MAX_PENDING wait, the rest are refused; /arm/stop
+    // Timetagged moves are held boundedly: HELD wait, the rest are refused; /arm/stop
     // drops those waiting, so that none moves the arm when due.
     let due = unix_ns() + 2_000_000_000;
     let too_many = 44;
-    for _ in 0..MAX_PENDING + too_many {
+    for _ in 0..HELD + too_many {
         let p = OscPacket::Bundle(rosc::OscBundle {
             timetag: thirdarm_daemon::osc::timetag::from_unix_ns(due),
             content: vec![OscPacket::Message(OscMessage {
@@ -413,7 +413,7 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
 
     // Every bad message was refused, none accepted (but the held moves, the stop and the last
     // move); only the kernel may have lost some (a dropped datagram held at most 4 messages).
-    let accepted = MAX_PENDING as u64 + 2;
+    let accepted = HELD as u64 + 2;
     let expected = expected + too_many as u64;
     assert_eq!(f.osc.accepted, accepted, "{:?}", f.osc);
     assert_eq!(f.osc.received, f.osc.rejected + accepted, "{:?}", f.osc);
@@ -453,7 +453,7 @@ fn a_flood_of_bad_osc_is_refused_counted_and_not_echoed_and_the_arm_still_obeys(
         .iter()
         .filter(|e| e.contains("timetagged commands are already waiting"))
         .count();
-    assert_eq!(refused_held, too_many, "held beyond MAX_PENDING");
+    assert_eq!(refused_held, too_many, "held beyond HELD");
     let flood_rejected = f.osc.rejected - too_many as u64;
     for reason in [
         "deeper than 16",

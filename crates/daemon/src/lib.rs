@@ -10,6 +10,7 @@
 //! The `thirdarm` binary (the root package) owns the command line and the plots, so this library
 //! links no argument parser, plotting or progress-bar crate.
 
+pub mod cell;
 pub mod command;
 pub mod config;
 pub mod control;

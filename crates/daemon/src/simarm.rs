@@ -9,8 +9,8 @@
 //! current shows the load. Link samples are stamped with
 //! the Unix time of the simulated instant they belong to, as a real IMU stamps its samples.
 
+use crate::cell::AtomicF64;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use dynamixel::sim::{HornLoad, PtySim, PtySimHandle, SimBus, SimServoConfig};
@@ -47,17 +47,17 @@ pub const IMU_HZ: f64 = 500.0;
 /// One IMU period in simulated ns.
 const IMU_PERIOD_NS: u64 = (1e9 / IMU_HZ) as u64;
 
-/// The latest simulated link angle, readable from any thread (f64 bits).
+/// The latest simulated link angle, readable from any thread.
 #[derive(Debug, Default)]
-pub struct LinkAngle(AtomicU64);
+pub struct LinkAngle(AtomicF64);
 
 impl LinkAngle {
     /// The angle, rad.
     pub fn get(&self) -> f64 {
-        f64::from_bits(self.0.load(Ordering::Relaxed))
+        self.0.load()
     }
     fn set(&self, v: f64) {
-        self.0.store(v.to_bits(), Ordering::Relaxed);
+        self.0.store(v);
     }
 }
 

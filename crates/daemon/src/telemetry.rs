@@ -3,7 +3,7 @@
 //! runs (the control core owns it; the OSC side only reads it here), and how many timetagged
 //! commands the core has released (the OSC side's flow control for the core's scheduler).
 //!
-//! Each value is one `AtomicU64` holding the bits of an `f64`; NaN is the "not valid" mark, so the
+//! Each value is one [`AtomicF64`]; NaN is the "not valid" mark, so the
 //! value and its validity are one word and can never be seen torn apart. A shaper design is
 //! several words, published under a sequence count (a seqlock) that readers check. Stores are
 //! wait-free and allocation-free, fit for the control thread.
@@ -12,6 +12,7 @@ use std::sync::atomic::{fence, AtomicU64, Ordering};
 
 use shaper::ShaperType;
 
+use crate::cell::AtomicF64;
 use crate::config::JointIndex;
 
 /// A joint's shaper design as the core runs it: the type (`None` = the joint has no shaper),
@@ -30,25 +31,21 @@ pub struct ActiveShaper {
     pub scheduled: bool,
 }
 
-/// The bits stored for "no value yet / not valid".
-const INVALID: u64 = f64::NAN.to_bits();
-
-/// One shared value.
+/// One shared value, NaN while there is none.
 #[derive(Debug)]
-struct Slot(AtomicU64);
+struct Slot(AtomicF64);
 
 impl Slot {
     fn new() -> Self {
-        Slot(AtomicU64::new(INVALID))
+        Slot(AtomicF64::new(f64::NAN))
     }
 
     fn store(&self, v: f64) {
-        let bits = if v.is_finite() { v.to_bits() } else { INVALID };
-        self.0.store(bits, Ordering::Relaxed);
+        self.0.store(if v.is_finite() { v } else { f64::NAN });
     }
 
     fn load(&self) -> Option<f64> {
-        let v = f64::from_bits(self.0.load(Ordering::Relaxed));
+        let v = self.0.load();
         v.is_finite().then_some(v)
     }
 }
@@ -62,8 +59,8 @@ struct ShaperSlot {
     seq: AtomicU64,
     /// Bit 8: enabled; bits 0..8: 0 = no shaper, else 1 + the type's place in [`ShaperType::ALL`].
     kind: AtomicU64,
-    wn: AtomicU64,
-    zeta: AtomicU64,
+    wn: AtomicF64,
+    zeta: AtomicF64,
 }
 
 const ENABLED_BIT: u64 = 1 << 8;
@@ -82,8 +79,8 @@ impl ShaperSlot {
     fn store(&self, s: &ActiveShaper) {
         let kind = Self::encode(s);
         let same = self.kind.load(Ordering::Relaxed) == kind
-            && self.wn.load(Ordering::Relaxed) == s.wn.to_bits()
-            && self.zeta.load(Ordering::Relaxed) == s.zeta.to_bits();
+            && self.wn.load().to_bits() == s.wn.to_bits()
+            && self.zeta.load().to_bits() == s.zeta.to_bits();
         if same && self.seq.load(Ordering::Relaxed) != 0 {
             return;
         }
@@ -91,8 +88,8 @@ impl ShaperSlot {
         self.seq.store(seq + 1, Ordering::Relaxed);
         fence(Ordering::Release);
         self.kind.store(kind, Ordering::Relaxed);
-        self.wn.store(s.wn.to_bits(), Ordering::Relaxed);
-        self.zeta.store(s.zeta.to_bits(), Ordering::Relaxed);
+        self.wn.store(s.wn);
+        self.zeta.store(s.zeta);
         self.seq.store(seq + 2, Ordering::Release);
     }
 
@@ -104,8 +101,8 @@ impl ShaperSlot {
             return None;
         }
         let kind = self.kind.load(Ordering::Relaxed);
-        let wn = f64::from_bits(self.wn.load(Ordering::Relaxed));
-        let zeta = f64::from_bits(self.zeta.load(Ordering::Relaxed));
+        let wn = self.wn.load();
+        let zeta = self.zeta.load();
         fence(Ordering::Acquire);
         if self.seq.load(Ordering::Relaxed) != before {
             return None;

@@ -13,9 +13,10 @@ use rosc::{decoder, encoder, OscBundle, OscMessage, OscPacket, OscType};
 use shaper::ShaperType;
 use thirdarm_daemon::command::{Command, Timed};
 use thirdarm_daemon::config::{Config, JointIndex, Override};
+use thirdarm_daemon::control::schedule::HELD;
 use thirdarm_daemon::osc::reply::{ERRORS_PER_S, ERROR_BURST};
 use thirdarm_daemon::osc::timetag::from_unix_ns;
-use thirdarm_daemon::osc::{self, OscHandle, OscSink, MAX_PENDING};
+use thirdarm_daemon::osc::{self, OscHandle, OscSink};
 use thirdarm_daemon::telemetry::ActiveShaper;
 use thirdarm_daemon::telemetry::Telemetry;
 use thirdarm_log::{EventMsg, LinkMsg, OscInMsg};
@@ -229,33 +230,33 @@ fn send_held(rig: &Rig, n: usize, due: u64) {
 
 #[test]
 fn timetagged_commands_beyond_the_cores_room_are_refused_until_it_releases_some() {
-    let mut rig = Rig::new(2 * MAX_PENDING, 0);
+    let mut rig = Rig::new(2 * HELD, 0);
     let due = unix_now_ns() + 30_000_000_000;
-    send_held(&rig, MAX_PENDING + 2, due);
-    rig.wait_received(MAX_PENDING as u64 + 2);
+    send_held(&rig, HELD + 2, due);
+    rig.wait_received(HELD as u64 + 2);
     let s = rig.handle.stats();
-    assert_eq!((s.accepted, s.rejected), (MAX_PENDING as u64, 2));
+    assert_eq!((s.accepted, s.rejected), (HELD as u64, 2));
     let log = rig.sink.osc_in.lock().unwrap().clone();
-    assert!(log[MAX_PENDING]
+    assert!(log[HELD]
         .error
         .as_deref()
         .unwrap()
         .contains("timetagged commands are already waiting"));
     // Commands at once are not held, so not limited.
     rig.send(&msg("/arm/stop", vec![]));
-    rig.wait_received(MAX_PENDING as u64 + 3);
-    assert_eq!(rig.handle.stats().accepted, MAX_PENDING as u64 + 1);
+    rig.wait_received(HELD as u64 + 3);
+    assert_eq!(rig.handle.stats().accepted, HELD as u64 + 1);
     // The core released three (run, or dropped by the stop): three more fit, not four.
     rig.telemetry.set_released(3);
     send_held(&rig, 4, due);
-    rig.wait_received(MAX_PENDING as u64 + 7);
+    rig.wait_received(HELD as u64 + 7);
     let s = rig.handle.stats();
-    assert_eq!((s.accepted, s.rejected), (MAX_PENDING as u64 + 4, 3));
+    assert_eq!((s.accepted, s.rejected), (HELD as u64 + 4, 3));
     let mut queued = 0;
     while rig.queue.pop().is_ok() {
         queued += 1;
     }
-    assert_eq!(queued, MAX_PENDING + 4);
+    assert_eq!(queued, HELD + 4);
 }
 
 #[test]

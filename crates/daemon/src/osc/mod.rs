@@ -25,7 +25,7 @@ use crate::config::JointIndex;
 
 pub use decode::{Action, Decoded, Decoder};
 pub use reply::Replier;
-pub use server::{spawn, OscHandle, OscStats, MAX_PENDING};
+pub use server::{spawn, OscHandle, OscStats};
 pub use timetag::Due;
 
 /// What the OSC layer records; the MCAP logger implements it. Calls come from the OSC thread and

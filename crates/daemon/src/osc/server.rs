@@ -20,12 +20,10 @@ use super::timetag::Due;
 use super::OscSink;
 use crate::command::{Command, DesignParams, Timed};
 use crate::config::{Config, IpRange, JointIndex};
+use crate::control::schedule::HELD;
 use crate::telemetry::ActiveShaper;
 use crate::telemetry::Telemetry;
 
-/// Most timetagged commands waiting at once; more are refused. They wait in the control core's
-/// scheduler, whose capacity this is.
-pub const MAX_PENDING: usize = crate::control::schedule::HELD;
 /// How often the server looks for a shaper change that has taken effect.
 pub const SHAPER_POLL: Duration = Duration::from_millis(10);
 /// Hosts outside `osc.allow` named in a WARN line each, the first time they send; from any more,
@@ -344,9 +342,9 @@ impl Server {
                     received_unix_ns: now,
                 };
                 let waiting = self.held_sent.saturating_sub(self.telemetry.released());
-                if timed.is_held() && waiting >= MAX_PENDING as u64 {
+                if timed.is_held() && waiting >= HELD as u64 {
                     return Err(format!(
-                        "{MAX_PENDING} timetagged commands are already waiting: refused"
+                        "{HELD} timetagged commands are already waiting: refused"
                     ));
                 }
                 self.push(timed)?;

@@ -2,35 +2,32 @@
 //! that a load can depend on another joint (the drums under the stick on where the arm is, the
 //! mount's inertia on the elbow).
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use dynamixel::sim::HornLoad;
 
+use crate::cell::AtomicF64;
 use crate::config::Config;
 
-/// The horn angle of every joint (f64 bits), published by each servo's load as it steps.
+/// The horn angle of every joint, published by each servo's load as it steps.
 #[derive(Debug)]
-pub struct Pose(Box<[AtomicU64]>);
+pub struct Pose(Box<[AtomicF64]>);
 
 impl Pose {
     /// Every joint at its rest angle.
     pub fn at_rest(cfg: &Config) -> Arc<Pose> {
         Arc::new(Pose(
-            cfg.joints
-                .iter()
-                .map(|j| AtomicU64::new(j.rest.to_bits()))
-                .collect(),
+            cfg.joints.iter().map(|j| AtomicF64::new(j.rest)).collect(),
         ))
     }
 
     /// Joint `j`'s horn angle, rad.
     pub fn get(&self, j: usize) -> f64 {
-        f64::from_bits(self.0[j].load(Ordering::Relaxed))
+        self.0[j].load()
     }
 
     pub(super) fn set(&self, j: usize, angle: f64) {
-        self.0[j].store(angle.to_bits(), Ordering::Relaxed);
+        self.0[j].store(angle);
     }
 }
 
