@@ -215,28 +215,36 @@ pub struct Logged {
     pub value: Value,
 }
 
-/// Every message of an MCAP file by topic; reads a file cut short up to its last whole chunk.
+/// Every message of an MCAP file by topic; reads a file cut short up to its last whole chunk,
+/// through the same linear scan as `thirdarm report` and `ident` (`thirdarm_log::linear`).
 pub fn read_mcap(path: &Path) -> BTreeMap<String, Vec<Logged>> {
+    use mcap::records::Record;
     let bytes = std::fs::read(path).unwrap();
+    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
+    // Per channel id: its topic, schema name and message encoding.
+    let mut channels: BTreeMap<u16, (String, String, String)> = BTreeMap::new();
     let mut out: BTreeMap<String, Vec<Logged>> = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let Ok(m) = m else { break };
-        let schema = m
-            .channel
-            .schema
-            .as_ref()
-            .map(|s| s.name.clone())
-            .unwrap_or_default();
-        out.entry(m.channel.topic.clone())
-            .or_default()
-            .push(Logged {
-                log_time: m.log_time,
-                publish_time: m.publish_time,
-                schema,
-                encoding: m.channel.message_encoding.clone(),
-                value: serde_json::from_slice(&m.data).unwrap(),
+    thirdarm_log::linear::scan(&bytes, |record, _| match record {
+        Record::Schema { header, .. } => {
+            schemas.insert(header.id, header.name);
+        }
+        Record::Channel(c) => {
+            let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+            channels.insert(c.id, (c.topic, schema, c.message_encoding));
+        }
+        Record::Message { header, data } => {
+            let (topic, schema, encoding) = &channels[&header.channel_id];
+            out.entry(topic.clone()).or_default().push(Logged {
+                log_time: header.log_time,
+                publish_time: header.publish_time,
+                schema: schema.clone(),
+                encoding: encoding.clone(),
+                value: serde_json::from_slice(&data).unwrap(),
             });
-    }
+        }
+        _ => {}
+    })
+    .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     out
 }
 

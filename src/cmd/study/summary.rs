@@ -267,16 +267,16 @@ fn read_log(
     rows: &mut Vec<Row>,
     blocks: &mut Vec<BlockWindow>,
 ) -> Result<(), String> {
-    let stream = mcap::MessageStream::new(bytes).map_err(|e| format!("not an MCAP file: {e}"))?;
-    for m in stream {
-        let Ok(m) = m else { break };
-        if m.channel.topic != thirdarm_log::EVENTS_TOPIC {
-            continue;
-        }
-        let Ok(event) = serde_json::from_slice::<EventMsg>(&m.data) else {
-            continue;
-        };
-        let t = m.log_time as f64 * 1e-9;
+    // The same reader as `thirdarm report` and the physics below; a log with no message holds
+    // no answers.
+    let run = match thirdarm_report::read(bytes) {
+        Ok(run) => run,
+        Err(thirdarm_report::ReadError::Empty(_)) => return Ok(()),
+        Err(e) => return Err(e.to_string()),
+    };
+    let origin = run.start_unix_ns as f64 * 1e-9;
+    for thirdarm_report::At { t, msg: event } in run.events {
+        let t = origin + t;
         let row =
             |subject: String, kind, block: i64, condition: String, item: String, value: String| {
                 Row {
