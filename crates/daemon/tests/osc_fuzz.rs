@@ -8,20 +8,8 @@ use thirdarm_daemon::osc::{Action, Decoder};
 
 const NOW: u64 = 1_765_000_000_000_000_000;
 
-/// xorshift64*: a small deterministic generator, so a failure reproduces.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-}
+/// Seeded, so that a failure reproduces.
+type Rng = dynamixel::sim::SeededRng;
 
 fn msg(addr: &str, args: Vec<OscType>) -> OscPacket {
     OscPacket::Message(OscMessage {
@@ -100,7 +88,7 @@ fn hostile(rng: &mut Rng, corpus: &[Vec<u8>]) -> Vec<u8> {
             let mut b = base.clone();
             for _ in 0..1 + rng.below(4) {
                 let i = rng.below(b.len());
-                b[i] = rng.next() as u8;
+                b[i] = rng.next_u64() as u8;
             }
             b
         }
@@ -146,7 +134,7 @@ fn hostile(rng: &mut Rng, corpus: &[Vec<u8>]) -> Vec<u8> {
                 .collect();
             encoder::encode(&msg(
                 &format!("/{addr}"),
-                vec![OscType::Int(rng.next() as i32)],
+                vec![OscType::Int(rng.next_u64() as i32)],
             ))
             .unwrap()
         }
@@ -158,13 +146,13 @@ fn hostile(rng: &mut Rng, corpus: &[Vec<u8>]) -> Vec<u8> {
         // Timetags far in the future.
         7 => {
             let tag = OscTime {
-                seconds: rng.next() as u32,
-                fractional: rng.next() as u32,
+                seconds: rng.next_u64() as u32,
+                fractional: rng.next_u64() as u32,
             };
             encoder::encode(&nest(msg("/arm/home", vec![]), 1, tag)).unwrap()
         }
         // Pure noise.
-        8 => (0..rng.below(600)).map(|_| rng.next() as u8).collect(),
+        8 => (0..rng.below(600)).map(|_| rng.next_u64() as u8).collect(),
         // Many arguments.
         _ => encoder::encode(&msg(
             "/arm/note",
@@ -180,7 +168,7 @@ fn hostile(rng: &mut Rng, corpus: &[Vec<u8>]) -> Vec<u8> {
 fn a_hundred_thousand_hostile_datagrams_never_panic_and_every_rejection_has_a_reason() {
     let dec = Decoder::new(&Config::builtin_sim());
     let corpus = corpus();
-    let mut rng = Rng(0x1234_5678_9abc_def1);
+    let mut rng = Rng::new(0x1234_5678_9abc_def1);
     let (mut accepted, mut rejected) = (0u64, 0u64);
     for _ in 0..100_000 {
         let d = hostile(&mut rng, &corpus);

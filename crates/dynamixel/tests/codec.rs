@@ -349,14 +349,11 @@ fn exhaustive_short_payloads_over_00_fd_ff() {
 
 #[test]
 fn a_million_random_bytes_never_panic_nor_yield_a_bad_crc() {
-    // xorshift64*: deterministic, no dependency.
-    let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+    // Seeded, so that a failure repeats.
+    let mut rng = dynamixel::sim::SeededRng::new(0x9E37_79B9_7F4A_7C15);
     let mut bytes = vec![0u8; 1_000_000];
     for b in bytes.iter_mut() {
-        s ^= s >> 12;
-        s ^= s << 25;
-        s ^= s >> 27;
-        let r = (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 56) as u8;
+        let r = (rng.next_u64() >> 56) as u8;
         // Bias towards header bytes so that many candidate packets are tried.
         *b = match r % 4 {
             0 => 0xFF,

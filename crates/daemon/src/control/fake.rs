@@ -17,7 +17,7 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use dynamixel::sim::SimBus;
+use dynamixel::sim::{SeededRng, SimBus};
 
 use dynamixel::table;
 
@@ -112,7 +112,7 @@ pub struct FakeLink {
     absent_for: u32,
     /// Probability of a lost or corrupt reply, as a fraction of 2^32.
     noise: u64,
-    rng: u64,
+    rng: SeededRng,
     /// Attempts to open the port so far.
     pub open_attempts: u32,
 }
@@ -153,7 +153,7 @@ impl FakeLink {
             plugged: true,
             absent_for: 0,
             noise: 0,
-            rng: 0x9e37_79b9_7f4a_7c15,
+            rng: SeededRng::new(0x9e37_79b9_7f4a_7c15),
             open_attempts: 0,
         }
     }
@@ -186,7 +186,7 @@ impl FakeLink {
     /// Lose or corrupt each reply with probability `p`, drawn from a generator seeded by `seed`.
     pub fn noisy(&mut self, p: f64, seed: u64) {
         self.noise = (p.clamp(0.0, 1.0) * 4_294_967_296.0) as u64;
-        self.rng = seed | 1;
+        self.rng = SeededRng::new(seed);
     }
 
     /// A servo, by id.
@@ -214,15 +214,12 @@ impl FakeLink {
         }
     }
 
-    /// xorshift64*: a reply lost (even draw) or corrupt (odd) with the configured probability.
+    /// A reply lost (even draw) or corrupt (odd) with the configured probability.
     fn noise(&mut self) -> Result<(), LinkError> {
         if self.noise == 0 {
             return Ok(());
         }
-        self.rng ^= self.rng >> 12;
-        self.rng ^= self.rng << 25;
-        self.rng ^= self.rng >> 27;
-        let draw = self.rng.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 32;
+        let draw = self.rng.next_u64() >> 32;
         match draw {
             d if d >= self.noise => Ok(()),
             d if d % 2 == 0 => Err(LinkError::Timeout),

@@ -1,6 +1,7 @@
 //! The simulated bus: servos behind one decoder, the broadcast and status-return rules, reply
 //! timing from return delays and the baud rate, and fault injection.
 
+use super::rng::SeededRng;
 use super::servo::SimServo;
 use super::{HornLoad, SimServoConfig};
 use crate::instruction::{BulkReadEntry, BulkWriteEntry, Instruction, SyncWriteEntry};
@@ -77,17 +78,13 @@ struct Faults {
     truncate_next: u32,
     drop_next: u32,
     noise: LineNoise,
-    rng: u64,
+    rng: SeededRng,
     unplugged: bool,
 }
 
 impl Faults {
     fn next_random(&mut self) -> f64 {
-        // xorshift64*
-        self.rng ^= self.rng >> 12;
-        self.rng ^= self.rng << 25;
-        self.rng ^= self.rng >> 27;
-        (self.rng.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        self.rng.unit()
     }
 
     /// `bytes` as they arrive across the noisy wire.
@@ -99,12 +96,12 @@ impl Faults {
                 continue;
             }
             if self.next_random() < n.flip {
-                out.push(b ^ (1 << (self.rng % 8)));
+                out.push(b ^ (1 << (self.rng.next_u64() >> 61)));
             } else {
                 out.push(b);
             }
             if self.next_random() < n.garbage {
-                out.push((self.rng >> 32) as u8);
+                out.push((self.rng.next_u64() >> 56) as u8);
             }
         }
         out
@@ -163,7 +160,7 @@ impl SimBus {
             baud: baud.max(1),
             now: Duration::ZERO,
             faults: Faults {
-                rng: 0x2545_F491,
+                rng: SeededRng::new(0x2545_F491),
                 ..Faults::default()
             },
             stats: SimStats::default(),
@@ -251,7 +248,7 @@ impl SimBus {
     /// Replies are damaged after the count-based faults above.
     pub fn set_line_noise(&mut self, noise: LineNoise, seed: u64) {
         self.faults.noise = noise.clamped();
-        self.faults.rng = seed | 1;
+        self.faults.rng = SeededRng::new(seed);
     }
 
     /// Fault: latch hardware error `bits` in `id` (alert bit until reboot); false if no such servo.
@@ -611,7 +608,7 @@ mod tests {
     fn faults(noise: LineNoise) -> Faults {
         Faults {
             noise: noise.clamped(),
-            rng: 0x9E37_79B9,
+            rng: SeededRng::new(0x9E37_79B9),
             ..Faults::default()
         }
     }

@@ -14,6 +14,7 @@ mod bus;
 mod motion;
 #[cfg(feature = "pty")]
 mod pty;
+mod rng;
 mod servo;
 #[cfg(feature = "pty")]
 mod stall;
@@ -23,6 +24,7 @@ pub use motion::{MotorModel, Profile};
 #[cfg(feature = "pty")]
 #[cfg_attr(docsrs, doc(cfg(feature = "pty")))]
 pub use pty::{PtySim, PtySimHandle, SERVER_THREAD};
+pub use rng::SeededRng;
 pub use servo::SimServo;
 #[cfg(feature = "pty")]
 #[cfg_attr(docsrs, doc(cfg(feature = "pty")))]
