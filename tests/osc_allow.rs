@@ -80,17 +80,18 @@ fn flood_with_a_stop_in_the_middle() -> u64 {
     let started = Instant::now();
     let mut stop_sent_ns = None;
     for i in 0..FLOOD {
+        // Paced on what the daemon has counted, before every datagram, so that never more than
+        // IN_FLIGHT are in the socket (bounded: a daemon that stops reading fails). Checked only
+        // every IN_FLIGHT datagrams, twice as many could be, and a loaded machine's slow reader
+        // then let the kernel drop some (28 of 10 000 in one run).
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while d.daemon.osc_stats().foreign + IN_FLIGHT <= i {
+            assert!(Instant::now() < deadline, "the OSC server stopped reading");
+            std::thread::sleep(Duration::from_micros(100));
+        }
         stranger
             .send(&flood[i as usize % flood.len()])
             .expect("send from 127.0.0.2");
-        if i % IN_FLIGHT == IN_FLIGHT - 1 {
-            // Pace on what the daemon has counted (bounded: a daemon that stops reading fails).
-            let deadline = Instant::now() + Duration::from_secs(5);
-            while d.daemon.osc_stats().foreign + IN_FLIGHT <= i {
-                assert!(Instant::now() < deadline, "the OSC server stopped reading");
-                std::thread::sleep(Duration::from_micros(100));
-            }
-        }
         if i == FLOOD / 2 {
             stop_sent_ns = Some(unix_ns());
             d.send("/arm/stop", vec![]);
