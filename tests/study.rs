@@ -216,6 +216,25 @@ fn session(dir: &Path, protocol: &Path, subject: &str, panel: &Panel) -> Command
     cmd
 }
 
+/// `thirdarm study run` for `subject` on the simulated arm, answered on the terminal with
+/// `typed`: its standard output, once it succeeded.
+fn typed_session(dir: &Path, protocol: &Path, subject: &str, typed: &[u8]) -> String {
+    let mut child = Command::new(BIN)
+        .args(["study", "run"])
+        .arg(protocol)
+        .args(["--subject", subject, "--sim", "--replies", "127.0.0.1:0"])
+        .arg("--dir")
+        .arg(dir)
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(typed).unwrap();
+    ok(child.wait_with_output().unwrap())
+}
+
 fn ok(out: Output) -> String {
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
@@ -790,32 +809,8 @@ question = "Biceps (cm)?"
 "#;
     let protocol = write_protocol(tmp.path(), text);
     let dir = tmp.path().join("study");
-    let mut child = Command::new(BIN)
-        .args(["study", "run"])
-        .arg(&protocol)
-        .args([
-            "--subject",
-            "t1",
-            "--sim",
-            "--replies",
-            "127.0.0.1:0",
-            "--dir",
-        ])
-        .arg(&dir)
-        .env("NO_COLOR", "1")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
     // Measure: empty, then 31. Rating: empty, text, out of range, then 4. Comment.
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(b"\n31\n\nfour\n9\n4\nfine\n")
-        .unwrap();
-    let out = ok(child.wait_with_output().unwrap());
+    let out = typed_session(&dir, &protocol, "t1", b"\n31\n\nfour\n9\n4\nfine\n");
     for reason in [
         "please give a value: please answer again",
         "no answer: please answer again",
@@ -860,28 +855,7 @@ hold_s = 1.5
 "#;
     let protocol = write_protocol(tmp.path(), text);
     let dir = tmp.path().join("study");
-    let session = |input: &[u8]| {
-        let mut child = Command::new(BIN)
-            .args(["study", "run"])
-            .arg(&protocol)
-            .args([
-                "--subject",
-                "c1",
-                "--sim",
-                "--replies",
-                "127.0.0.1:0",
-                "--dir",
-            ])
-            .arg(&dir)
-            .env("NO_COLOR", "1")
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        child.stdin.take().unwrap().write_all(input).unwrap();
-        ok(child.wait_with_output().unwrap())
-    };
+    let session = |input: &[u8]| typed_session(&dir, &protocol, "c1", input);
     session(b"4\n3\nunshaped\n\n");
     let r = rows(&dir);
     let kept = |k: &str| r.iter().find(|r| r.item == k).unwrap().value.clone();
