@@ -42,7 +42,7 @@ fn core_tick(c: &mut Criterion) {
         b.iter(|| {
             now += 1_000_000;
             // Keep every joint moving so that no shaper takes its settled shortcut.
-            if now % 500_000_000 == 0 {
+            if now.is_multiple_of(500_000_000) {
                 for &m in &moves[((now / 500_000_000) % 2) as usize] {
                     core.apply(m, None, now, &mut sink);
                 }
@@ -81,7 +81,7 @@ fn supervisor_tick(c: &mut Criterion) {
     c.bench_function("supervisor tick, 4 joints, moving, fake link", |b| {
         b.iter(|| {
             now += 1_000_000;
-            if now % 500_000_000 == 0 {
+            if now.is_multiple_of(500_000_000) {
                 let m = moves[((now / 500_000_000) % 2) as usize];
                 sup.handle_command(now, m, None).unwrap();
             }

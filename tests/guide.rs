@@ -57,6 +57,29 @@ fn blocks(text: &str) -> Vec<Block> {
     out
 }
 
+/// Watch the live view at `addr` as Foxglove would, for a second: the shoulder's link angle
+/// comes, every message valid against its schema.
+fn watch(addr: &str, at: &str) {
+    let Some(client) = common::viewer::client_dir() else {
+        return;
+    };
+    let url = format!("ws://{addr}");
+    let v = common::viewer::Viewer::start(
+        &client,
+        &url,
+        1.0,
+        common::viewer::Mode::Read,
+        &["/joint/shoulder/link"],
+    );
+    let got = v.report();
+    let link = &got["topics"]["/joint/shoulder/link"];
+    assert!(
+        link["count"].as_u64().unwrap() >= 20,
+        "{at}: live at {url}: {link}"
+    );
+    assert_eq!(link["invalid"], 0, "{at}: {link}");
+}
+
 /// The command lines of a block (comments and blank lines left out).
 fn lines(body: &str) -> Vec<&str> {
     body.lines()
@@ -449,9 +472,18 @@ fn every_command_of_the_guide_runs() {
     for b in &all {
         let at = format!("guide.md:{}", b.line);
         let (kind, arg) = b.info.split_once(' ').unwrap_or((b.info.as_str(), ""));
+        if kind == "toml" {
+            // A piece of configuration: it must be valid in a configuration as written.
+            let text = format!("{}\n{}", common::BUILTIN_SIM, b.body);
+            if let Err(e) = thirdarm_daemon::config::Config::parse_with(&text, &at, &[]) {
+                panic!("{at}: the guide's configuration is refused: {e}");
+            }
+            kinds.push("toml".into());
+            continue;
+        }
         assert_eq!(
             kind, "sh",
-            "{at}: every block is a shell block ({})",
+            "{at}: every block is a shell or TOML block ({})",
             b.info
         );
         let (mode, param) = arg.split_once(' ').unwrap_or((arg, ""));
@@ -468,6 +500,9 @@ fn every_command_of_the_guide_runs() {
                 let line = lines(&b.body).join("\n");
                 let mut d = Running::spawn(&mut sandbox.command(&format!("exec {line}")));
                 d.wait_line("thirdarm running", Duration::from_secs(20));
+                if let Some(addr) = line.split("--foxglove ").nth(1) {
+                    watch(addr.split(' ').next().unwrap(), &at);
+                }
                 daemon = Some(d);
             }
             "client" => {
@@ -531,7 +566,7 @@ fn every_command_of_the_guide_runs() {
     stop(&mut daemon);
     check_udev_rule();
     for k in [
-        "build", "daemon", "client", "", "dxl", "install", "hardware",
+        "build", "daemon", "client", "", "dxl", "install", "hardware", "toml",
     ] {
         assert!(
             kinds.iter().any(|x| x == k),

@@ -38,7 +38,7 @@ fn raw_message(addr: &str, tags: &str, payload: &[u8]) -> Vec<u8> {
     fn padded(out: &mut Vec<u8>, s: &[u8]) {
         out.extend_from_slice(s);
         out.push(0);
-        while out.len() % 4 != 0 {
+        while !out.len().is_multiple_of(4) {
             out.push(0);
         }
     }

@@ -76,6 +76,30 @@ fn summary(origin: &str, cfg: &Config) -> String {
         "loop: {} Hz, state {} Hz; osc: {} -> {}",
         cfg.control_loop.rate_hz, cfg.control_loop.state_hz, cfg.osc.listen, cfg.osc.reply
     );
+    let _ = match cfg.foxglove.listen {
+        Some(addr) => {
+            let d = &cfg.foxglove.decimate;
+            let hz = |n: u32, rate: u32| f64::from(rate) / f64::from(n);
+            writeln!(
+                s,
+                "live view: ws://{addr} for Foxglove, from {}; commands {:.0} Hz, states {:.0} Hz, \
+                 link angles 1 in {}",
+                cfg.foxglove
+                    .allow
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                hz(d.command, cfg.control_loop.rate_hz),
+                hz(d.state, cfg.control_loop.state_hz),
+                d.link
+            )
+        }
+        None => writeln!(
+            s,
+            "live view: off (foxglove.listen, or run --foxglove ADDR)"
+        ),
+    };
     for j in &cfg.joints {
         let shaper = match &j.shaper {
             Some(sh) => format!(

@@ -46,6 +46,11 @@ pub struct Args {
     /// comma-separated (e.g. 192.168.1.20,10.0.0.0/24). Needed to --listen on a network address.
     #[arg(long, value_name = "HOSTS", value_delimiter = ',')]
     allow: Option<Vec<String>>,
+    /// Override foxglove.listen: serve the live view for Foxglove here (open
+    /// `ws://ADDR` in Foxglove's "Open connection"; port 0 picks a free one, printed). Hosts
+    /// other than this one need foxglove.allow in the config.
+    #[arg(long, value_name = "ADDR")]
+    foxglove: Option<SocketAddr>,
     /// Stop by itself after this many seconds (measurements, demos).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -71,6 +76,13 @@ impl Args {
         }
         if let Some(a) = self.reply {
             o.push(Override::new("--reply", "osc.reply", a.to_string()));
+        }
+        if let Some(a) = self.foxglove {
+            o.push(Override::new(
+                "--foxglove",
+                "foxglove.listen",
+                a.to_string(),
+            ));
         }
         if let Some(hosts) = &self.allow {
             o.push(Override::new("--allow", "osc.allow", hosts.clone()));
@@ -127,6 +139,19 @@ pub fn run(args: Args) -> CmdResult {
             .log_file()
             .map_or("(not logging)".into(), |p| p.display().to_string()),
     );
+    if let Some(addr) = daemon.live_addr() {
+        tracing::info!(
+            "live view for Foxglove on ws://{addr} from {} (Open connection > Foxglove WebSocket)",
+            daemon
+                .config()
+                .foxglove
+                .allow
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let finished = supervise(daemon, &stop, args.duration.map(Duration::from_secs_f64));
     report(&finished, args.report_json.as_deref())?;
     Ok(())

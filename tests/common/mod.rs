@@ -6,6 +6,7 @@
 pub mod process;
 pub mod study;
 pub mod tools;
+pub mod viewer;
 
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};

@@ -42,30 +42,47 @@ impl Process {
     /// Start the daemon on the simulated arm with `config` (the built-in one when `None`), and
     /// wait until it says where it listens.
     pub fn start(config: Option<&str>) -> Process {
-        Self::launch(config, true, None, &[])
+        Self::launch(config, true, None, &[], false)
     }
 
     /// [`Process::start`] with its replies sent to `reply` (a client under test listens there).
     pub fn start_replying_to(config: Option<&str>, reply: SocketAddr) -> Process {
-        Self::launch(config, true, None, &["--reply", &reply.to_string()])
+        Self::launch(config, true, None, &["--reply", &reply.to_string()], false)
     }
 
     /// [`Process::start`] with its logs in `logs` (shared by several runs).
     pub fn start_in(config: Option<&str>, logs: &Path) -> Process {
-        Self::launch(config, true, Some(logs), &[])
+        Self::launch(config, true, Some(logs), &[], false)
+    }
+
+    /// [`Process::start`] with more arguments of `thirdarm run`.
+    pub fn start_with(config: Option<&str>, args: &[&str]) -> Process {
+        Self::launch(config, true, None, args, false)
+    }
+
+    /// [`Process::start_with`], with the control loop at SCHED_FIFO where the machine allows it
+    /// (as root, as in production): for measuring the loop itself.
+    pub fn start_realtime_with(config: Option<&str>, args: &[&str]) -> Process {
+        Self::launch(config, true, None, args, true)
     }
 
     /// Start the daemon on the port `config` names (no simulator).
     pub fn start_on_port(config: &str) -> Process {
-        Self::launch(Some(config), false, None, &[])
+        Self::launch(Some(config), false, None, &[], false)
     }
 
     /// Start the daemon on the port `config` names, with more arguments of `thirdarm run`.
     pub fn start_on_port_with(config: &str, args: &[&str]) -> Process {
-        Self::launch(Some(config), false, None, args)
+        Self::launch(Some(config), false, None, args, false)
     }
 
-    fn launch(config: Option<&str>, sim: bool, logs: Option<&Path>, args: &[&str]) -> Process {
+    fn launch(
+        config: Option<&str>,
+        sim: bool,
+        logs: Option<&Path>,
+        args: &[&str],
+        realtime: bool,
+    ) -> Process {
         let dir = tempfile::tempdir().unwrap();
         let logs = logs.map_or_else(|| dir.path().join("logs"), Path::to_owned);
         let replies = if args.contains(&"--reply") {
@@ -94,7 +111,7 @@ impl Process {
             )
             .arg("--log-dir")
             .arg(&logs)
-            .arg("--no-realtime")
+            .args((!realtime).then_some("--no-realtime"))
             .args(args)
             .env("NO_COLOR", "1")
             .env("RUST_LOG", "info")
@@ -132,6 +149,33 @@ impl Process {
             _replies: replies,
             _dir: dir,
         }
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.0.id()
+    }
+
+    /// CPU time the process has used so far (user and system, all threads), s.
+    pub fn cpu_seconds(&self) -> f64 {
+        let stat = std::fs::read_to_string(format!("/proc/{}/stat", self.pid())).unwrap();
+        stat_cpu_ticks(&stat) as f64 / clock_ticks_per_second()
+    }
+
+    /// CPU time the threads named `name` have used so far, s: the scheduler's own account
+    /// (`/proc/PID/task/TID/schedstat`, in ns), since a small thread uses only a few of the
+    /// clock ticks `stat` counts in.
+    pub fn thread_cpu_seconds(&self, name: &str) -> f64 {
+        let mut ns = 0u64;
+        for t in std::fs::read_dir(format!("/proc/{}/task", self.pid())).unwrap() {
+            let dir = t.unwrap().path();
+            let comm = std::fs::read_to_string(dir.join("comm")).unwrap_or_default();
+            if comm.trim_end() == name {
+                let sched = std::fs::read_to_string(dir.join("schedstat")).unwrap();
+                ns += sched.split(' ').next().unwrap().parse::<u64>().unwrap();
+            }
+        }
+        ns as f64 * 1e-9
     }
 
     /// Send one OSC message now.
@@ -299,6 +343,20 @@ pub fn start_sim_at(link: &Path, baud: &str, extra: &[&str]) -> Reaped {
         .unwrap();
     assert!(link.exists(), "sim link {} ({line})", link.display());
     Reaped(child)
+}
+
+/// utime + stime of a `/proc/.../stat` line, in clock ticks.
+fn stat_cpu_ticks(stat: &str) -> u64 {
+    // The fields after the command name, which is in parentheses and may hold spaces.
+    let rest = &stat[stat.rfind(')').unwrap() + 2..];
+    let f: Vec<&str> = rest.split(' ').collect();
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name.
+    f[11].parse::<u64>().unwrap() + f[12].parse::<u64>().unwrap()
+}
+
+fn clock_ticks_per_second() -> f64 {
+    // SAFETY: sysconf has no preconditions.
+    unsafe { libc::sysconf(libc::_SC_CLK_TCK) as f64 }
 }
 
 /// A few moves on three joints, spread over `over`.

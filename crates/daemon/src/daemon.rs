@@ -1,5 +1,5 @@
-//! The daemon assembled: the reply socket, logger, (simulated) bus, control thread, OSC server, in
-//! that order, and taken down in reverse. The reply socket comes first so that there is one way
+//! The daemon assembled: the reply socket, the live view (with `foxglove.listen`), logger,
+//! (simulated) bus, control thread, OSC server, in that order, and taken down in reverse. The reply socket comes first so that there is one way
 //! out to the music software from the start: the logger and the OSC server each hold a clone of
 //! the one [`Replier`], and the control thread none (it reports through the logger's queue). `thirdarm run` is this plus signals and systemd; tests start it in
 //! process.
@@ -21,6 +21,7 @@ use crate::control::io_thread::IoLink;
 use crate::control::schedule::ClockOffset;
 use crate::control::supervisor::{Supervisor, SupervisorParams};
 use crate::control::thread::{ControlLoop, LoopShared};
+use crate::live::{self, LiveView};
 use crate::logger::{Logger, LoggerConfig, Notice};
 use crate::loopstats::RunReport;
 use crate::osc::{self, OscHandle, Replier};
@@ -52,6 +53,7 @@ pub struct Daemon {
     control: Option<JoinHandle<RunReport>>,
     osc: Option<OscHandle>,
     logger: Option<Logger>,
+    live: Option<LiveView>,
     sim: Option<Simulated>,
     started: Instant,
 }
@@ -85,6 +87,22 @@ impl Daemon {
 
         let replier = Replier::new(cfg.osc.reply)
             .with_context(|| format!("cannot open a socket to reply to {}", cfg.osc.reply))?;
+        let config_json = serde_json::to_value(&*cfg)?;
+        let joints: Vec<String> = cfg.joints.iter().map(|j| j.name.clone()).collect();
+        let (live, feed) = match cfg.foxglove.listen {
+            Some(addr) => {
+                let config = serde_json::to_vec(&thirdarm_log::ConfigMsg(config_json.clone()))?;
+                let (view, feed) = live::spawn(
+                    &cfg.foxglove,
+                    addr,
+                    &thirdarm_log::Channels::new(&joints),
+                    config,
+                )
+                .with_context(|| format!("cannot serve the live view on {addr}"))?;
+                (Some(view), Some(feed))
+            }
+            None => (None, None),
+        };
         let logger = {
             let replier = replier.clone();
             Logger::spawn(
@@ -92,12 +110,13 @@ impl Daemon {
                     dir: cfg.log.dir.clone(),
                     flush_ms: u64::from(cfg.log.flush_ms),
                     rotate_bytes: u64::from(cfg.log.rotate_mb) << 20,
-                    joints: cfg.joints.iter().map(|j| j.name.clone()).collect(),
-                    config_json: serde_json::to_value(&*cfg)?,
+                    joints,
+                    config_json,
                 },
                 records_rx,
                 shared.log_dropped.clone(),
                 shared.fast_reads.clone(),
+                feed,
                 Box::new(move |notice| match notice {
                     Notice::Error(msg) => {
                         tracing::error!("{msg}");
@@ -199,6 +218,7 @@ impl Daemon {
             control: Some(control),
             osc: Some(server),
             logger: Some(logger),
+            live,
             sim,
             started: Instant::now(),
         })
@@ -217,6 +237,11 @@ impl Daemon {
     /// The OSC server's counters now (what `shutdown` reports at the end).
     pub fn osc_stats(&self) -> osc::OscStats {
         self.osc.as_ref().map(|o| o.stats()).unwrap_or_default()
+    }
+
+    /// Where Foxglove viewers connect (`ws://` this), with `foxglove.listen`.
+    pub fn live_addr(&self) -> Option<SocketAddr> {
+        self.live.as_ref().map(LiveView::local_addr)
     }
 
     /// The MCAP file being written.
@@ -265,6 +290,9 @@ impl Daemon {
         }
         crate::logger::tracing_layer::attach(None);
         let log = self.logger.take().map(Logger::finish).unwrap_or_default();
+        if let Some(l) = self.live.take() {
+            l.shutdown();
+        }
         if let Some(s) = self.sim.take() {
             s.shutdown();
         }

@@ -5,7 +5,7 @@
 //! - [`osc`] and [`command`]: what the music software sends, decoded into typed commands or
 //!   refused with a typed [`rejection::Rejection`].
 //! - [`control`]: the deterministic control core and the real-time thread that runs it.
-//! - [`logger`]: everything to MCAP.
+//! - [`logger`]: everything to MCAP, and on to [`live`], the Foxglove live view.
 //! - `simarm` (feature `sim`): the simulated arm of `--sim`; with it `control::fake`, the fake
 //!   link of the tests and benches.
 //! - [`daemon`]: all of it assembled.
@@ -19,6 +19,7 @@ pub mod command;
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod live;
 pub mod logger;
 pub mod loopstats;
 pub mod osc;

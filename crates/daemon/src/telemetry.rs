@@ -269,8 +269,8 @@ mod tests {
             kind: Some(ShaperType::ALL[k as usize % ShaperType::ALL.len()]),
             wn: f64::from(k),
             zeta: f64::from(k) * 1e-6,
-            enabled: k % 2 == 0,
-            scheduled: k % 3 == 0,
+            enabled: k.is_multiple_of(2),
+            scheduled: k.is_multiple_of(3),
         }
     }
 

@@ -634,7 +634,7 @@ impl<'a> Instruction<'a> {
                 })
             }
             code::BULK_READ | code::FAST_BULK_READ => {
-                if p.is_empty() || p.len() % BULK_READ_ENTRY_LEN != 0 {
+                if p.is_empty() || !p.len().is_multiple_of(BULK_READ_ENTRY_LEN) {
                     return bad("bulk read entries are 5 bytes each (id, address, length)");
                 }
                 let r = BulkRead {

@@ -121,7 +121,7 @@ pub fn read_log(
     let scan = linear::scan(bytes, |record, fed| {
         sink.record(record);
         records += 1;
-        if records % 64 == 0 {
+        if records.is_multiple_of(64) {
             progress(fed as u64, total);
         }
     })

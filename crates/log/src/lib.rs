@@ -6,6 +6,8 @@
 //!   `/stats`, `/log`, `/config`).
 //! - [`msg`]: one type per topic, serialised as JSON ([`MESSAGE_ENCODING`]), whose JSON Schema
 //!   ([`SCHEMA_ENCODING`]) is derived from the type ([`LogMessage::schema`]).
+//! - [`channels`]: every channel of a log in one list, and the [`Encoder`] of each topic's type;
+//!   the writer and the daemon's live view both use them.
 //! - [`writer`]: the one [`LogWriter`], which registers every channel and writes each topic's
 //!   type only.
 //! - [`linear`]: reading a possibly unfinished file record by record.
@@ -16,6 +18,7 @@
 //! inputs); `publish_time` the same unless an OSC timetag or a due time set it. The contract is
 //! described for people in docs/design.md, *MCAP contract*.
 
+pub mod channels;
 pub mod linear;
 pub mod lock;
 pub mod msg;
@@ -23,6 +26,7 @@ pub mod recover;
 pub mod topic;
 pub mod writer;
 
+pub use channels::{ChannelIx, ChannelSpec, Channels, Encoded, Encoder, Global};
 pub use msg::{
     CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogLevel, LogMessage, LogMsg, LogTime,
     OscInMsg, StateMsg, StatsMsg, MESSAGE_ENCODING, SCHEMA_ENCODING,

@@ -143,6 +143,16 @@ pub struct StatsMsg {
     pub osc_foreign: u64,
     /// Log messages dropped because the logger queue was full, since start.
     pub log_dropped: u64,
+    /// Foxglove viewers connected to the live view now (0 without `foxglove.listen`).
+    #[serde(default)]
+    pub live_viewers: u64,
+    /// Messages for the live view dropped because its queue was full, since start.
+    #[serde(default)]
+    pub live_dropped: u64,
+    /// Connections to the live view from hosts outside `foxglove.allow`, closed at once, since
+    /// start.
+    #[serde(default)]
+    pub live_foreign: u64,
 }
 
 impl LogMessage for StatsMsg {
@@ -598,6 +608,9 @@ mod tests {
                 osc_rejected: 2,
                 osc_foreign: 10_000,
                 log_dropped: 0,
+                live_viewers: 1,
+                live_dropped: 7,
+                live_foreign: 2,
             }),
             case(OscInMsg {
                 from: "127.0.0.1:9000".into(),
@@ -785,6 +798,9 @@ mod tests {
                     "jitter_p50_us",
                     "jitter_p99_us",
                     "late_ticks",
+                    "live_dropped",
+                    "live_foreign",
+                    "live_viewers",
                     "log_dropped",
                     "osc_foreign",
                     "osc_rejected",

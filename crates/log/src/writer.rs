@@ -1,18 +1,16 @@
 //! The one writer of the contract: it fixes the file format (zstd chunks, schema per message
-//! type), registers every channel up front and writes each topic's message type only.
+//! type), registers every channel of [`Channels`] up front and writes each topic's message type
+//! only (through the [`Encoder`]).
 
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
 use mcap::records::MessageHeader;
 
+use crate::channels::{ChannelIx, Channels, Encoded, Encoder};
 use crate::msg::{
-    CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogMessage, LogMsg, OscInMsg, StateMsg,
-    StatsMsg, MESSAGE_ENCODING, SCHEMA_ENCODING,
-};
-use crate::topic::{
-    parse_joint_topic, JointStream, CONFIG_TOPIC, EVENTS_TOPIC, LOG_TOPIC, OSC_IN_TOPIC,
-    SIM_CONTACT_TOPIC, STATS_TOPIC,
+    CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogMsg, OscInMsg, StateMsg, StatsMsg,
+    MESSAGE_ENCODING, SCHEMA_ENCODING,
 };
 
 /// Why a message could not be written.
@@ -32,33 +30,18 @@ pub enum WriteError {
     NoTopic(String),
 }
 
-/// Channel ids of one joint.
-#[derive(Debug, Clone, Copy)]
-struct JointChannels {
-    command: u16,
-    state: u16,
-    link: u16,
-}
-
-/// An MCAP log being written, with the channels of every joint and every global topic
-/// registered: joints first, in the order given, then `/osc/in`, `/events`, `/stats`, `/log`,
-/// `/config`, `/sim/contact`. Joints are addressed by their index in that order.
+/// An MCAP log being written, with every channel of [`Channels`] registered up front: joints
+/// first, in the order given, then `/osc/in`, `/events`, `/stats`, `/log`, `/config`,
+/// `/sim/contact`. Joints are addressed by their index in that order.
 ///
 /// Every message carries a sequence number counted over the whole file, from 1.
 pub struct LogWriter<W: Write + Seek> {
     mcap: mcap::Writer<W>,
-    /// Joint names, in the order of `joints` (to find a copied message's channel by topic).
-    names: Vec<String>,
-    joints: Vec<JointChannels>,
-    osc_in: u16,
-    events: u16,
-    stats: u16,
-    log: u16,
-    config: u16,
-    sim_contact: u16,
+    /// Encodes the typed messages (and owns the channel list).
+    enc: Encoder,
+    /// The file's channel id of each [`ChannelIx`].
+    ids: Vec<u16>,
     sequence: u32,
-    /// The JSON of the message being written, reused so that writing does not allocate.
-    buf: Vec<u8>,
 }
 
 impl<W: Write + Seek> LogWriter<W> {
@@ -74,55 +57,65 @@ impl<W: Write + Seek> LogWriter<W> {
             .library(concat!("thirdarm ", env!("CARGO_PKG_VERSION")))
             .chunk_size(Some(chunk_size))
             .create(w)?;
-        let command = SchemaRecord::of::<CommandMsg>();
-        let state = SchemaRecord::of::<StateMsg>();
-        let link = SchemaRecord::of::<LinkMsg>();
-        let mut ids = Vec::with_capacity(joints.len());
-        for j in joints {
-            let j = j.as_ref();
-            ids.push(JointChannels {
-                command: command.channel(&mut mcap, &JointStream::Command.topic(j))?,
-                state: state.channel(&mut mcap, &JointStream::State.topic(j))?,
-                link: link.channel(&mut mcap, &JointStream::Link.topic(j))?,
-            });
+        let channels = Channels::new(joints);
+        let mut ids = Vec::with_capacity(channels.specs().len());
+        for spec in channels.specs() {
+            // MCAP stores a schema once however many channels name it.
+            let schema =
+                mcap.add_schema(spec.schema_name, SCHEMA_ENCODING, spec.schema.as_bytes())?;
+            ids.push(mcap.add_channel(schema, &spec.topic, MESSAGE_ENCODING, &BTreeMap::new())?);
         }
-        let osc_in = SchemaRecord::of::<OscInMsg>().channel(&mut mcap, OSC_IN_TOPIC)?;
-        let events = SchemaRecord::of::<EventMsg>().channel(&mut mcap, EVENTS_TOPIC)?;
-        let stats = SchemaRecord::of::<StatsMsg>().channel(&mut mcap, STATS_TOPIC)?;
-        let log = SchemaRecord::of::<LogMsg>().channel(&mut mcap, LOG_TOPIC)?;
-        let config = SchemaRecord::of::<ConfigMsg>().channel(&mut mcap, CONFIG_TOPIC)?;
-        let sim_contact = SchemaRecord::of::<ContactMsg>().channel(&mut mcap, SIM_CONTACT_TOPIC)?;
         Ok(LogWriter {
             mcap,
-            names: joints.iter().map(|j| j.as_ref().to_owned()).collect(),
-            joints: ids,
-            osc_in,
-            events,
-            stats,
-            log,
-            config,
-            sim_contact,
+            enc: Encoder::new(channels),
+            ids,
             sequence: 0,
-            buf: Vec::with_capacity(512),
         })
     }
 
-    fn write<T: LogMessage>(
+    /// The channels of the file.
+    pub fn channels(&self) -> &Channels {
+        self.enc.channels()
+    }
+
+    /// Encode with `encode` and write the result with its times.
+    fn put(
         &mut self,
-        channel_id: u16,
         log_time: u64,
         publish_time: u64,
-        msg: &T,
+        encode: impl FnOnce(&mut Encoder) -> Result<Encoded<'_>, WriteError>,
     ) -> Result<(), WriteError> {
-        self.buf.clear();
-        serde_json::to_writer(&mut self.buf, msg)?;
+        let e = encode(&mut self.enc)?;
         write_message(
             &mut self.mcap,
             &mut self.sequence,
-            channel_id,
+            self.ids[e.channel.get()],
             log_time,
             publish_time,
-            &self.buf,
+            e.data,
+        )
+    }
+
+    /// Write a message an [`Encoder`] of this file's channels made, with its times: how the
+    /// daemon writes what it also sends to a live viewer.
+    pub fn write_encoded(
+        &mut self,
+        channel: ChannelIx,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<(), WriteError> {
+        let id = *self
+            .ids
+            .get(channel.get())
+            .ok_or(WriteError::NoJoint(channel.get()))?;
+        write_message(
+            &mut self.mcap,
+            &mut self.sequence,
+            id,
+            log_time,
+            publish_time,
+            data,
         )
     }
 
@@ -136,95 +129,57 @@ impl<W: Write + Seek> LogWriter<W> {
         publish_time: u64,
         data: &[u8],
     ) -> Result<(), WriteError> {
-        let id = self
-            .channel_of(topic)
+        let ix = self
+            .channels()
+            .of_topic(topic)
             .ok_or_else(|| WriteError::NoTopic(topic.to_owned()))?;
-        write_message(
-            &mut self.mcap,
-            &mut self.sequence,
-            id,
-            log_time,
-            publish_time,
-            data,
-        )
-    }
-
-    /// The channel id of `topic`, if the file has it.
-    fn channel_of(&self, topic: &str) -> Option<u16> {
-        if let Some((name, stream)) = parse_joint_topic(topic) {
-            let j = self.names.iter().position(|n| n == name)?;
-            let c = self.joints[j];
-            return Some(match stream {
-                JointStream::Command => c.command,
-                JointStream::State => c.state,
-                JointStream::Link => c.link,
-            });
-        }
-        match topic {
-            OSC_IN_TOPIC => Some(self.osc_in),
-            EVENTS_TOPIC => Some(self.events),
-            STATS_TOPIC => Some(self.stats),
-            LOG_TOPIC => Some(self.log),
-            CONFIG_TOPIC => Some(self.config),
-            SIM_CONTACT_TOPIC => Some(self.sim_contact),
-            _ => None,
-        }
-    }
-
-    fn joint(&self, joint: usize) -> Result<JointChannels, WriteError> {
-        self.joints
-            .get(joint)
-            .copied()
-            .ok_or(WriteError::NoJoint(joint))
+        self.write_encoded(ix, log_time, publish_time, data)
     }
 
     /// `/joint/{name}/command` of joint `joint` at `t_ns` (Unix ns, log and publish time).
     pub fn command(&mut self, joint: usize, t_ns: u64, msg: &CommandMsg) -> Result<(), WriteError> {
-        let id = self.joint(joint)?.command;
-        self.write(id, t_ns, t_ns, msg)
+        self.put(t_ns, t_ns, |e| e.command(joint, msg))
     }
 
     /// `/joint/{name}/state` of joint `joint` at `t_ns`.
     pub fn state(&mut self, joint: usize, t_ns: u64, msg: &StateMsg) -> Result<(), WriteError> {
-        let id = self.joint(joint)?.state;
-        self.write(id, t_ns, t_ns, msg)
+        self.put(t_ns, t_ns, |e| e.state(joint, msg))
     }
 
     /// `/joint/{name}/link` of joint `joint`, measured at `t_ns`.
     pub fn link(&mut self, joint: usize, t_ns: u64, msg: &LinkMsg) -> Result<(), WriteError> {
-        let id = self.joint(joint)?.link;
-        self.write(id, t_ns, t_ns, msg)
+        self.put(t_ns, t_ns, |e| e.link(joint, msg))
     }
 
     /// `/osc/in`: received at `t_ns`; `publish_ns` is the time its timetag set, else `t_ns`.
     pub fn osc_in(&mut self, t_ns: u64, publish_ns: u64, msg: &OscInMsg) -> Result<(), WriteError> {
-        self.write(self.osc_in, t_ns, publish_ns, msg)
+        self.put(t_ns, publish_ns, |e| e.osc_in(msg))
     }
 
     /// `/events`: happened at `t_ns`; `publish_ns` is when it is due (a scheduled note), else
     /// `t_ns`.
     pub fn event(&mut self, t_ns: u64, publish_ns: u64, msg: &EventMsg) -> Result<(), WriteError> {
-        self.write(self.events, t_ns, publish_ns, msg)
+        self.put(t_ns, publish_ns, |e| e.event(msg))
     }
 
     /// `/stats` at `t_ns`.
     pub fn stats(&mut self, t_ns: u64, msg: &StatsMsg) -> Result<(), WriteError> {
-        self.write(self.stats, t_ns, t_ns, msg)
+        self.put(t_ns, t_ns, |e| e.stats(msg))
     }
 
     /// `/log` at `t_ns`.
     pub fn log(&mut self, t_ns: u64, msg: &LogMsg) -> Result<(), WriteError> {
-        self.write(self.log, t_ns, t_ns, msg)
+        self.put(t_ns, t_ns, |e| e.log(msg))
     }
 
     /// `/config` at `t_ns`.
     pub fn config(&mut self, t_ns: u64, msg: &ConfigMsg) -> Result<(), WriteError> {
-        self.write(self.config, t_ns, t_ns, msg)
+        self.put(t_ns, t_ns, |e| e.config(msg))
     }
 
     /// A simulated drum contact at its simulated instant, Unix ns (`/sim/contact`).
     pub fn sim_contact(&mut self, t_ns: u64, msg: &ContactMsg) -> Result<(), WriteError> {
-        self.write(self.sim_contact, t_ns, t_ns, msg)
+        self.put(t_ns, t_ns, |e| e.sim_contact(msg))
     }
 
     /// Close the open chunk and hand it to `W`: a crash after this loses nothing before it (once
@@ -263,39 +218,16 @@ fn write_message<W: Write + Seek>(
     Ok(())
 }
 
-/// A message type's schema record, derived once per file and shared by its channels (MCAP
-/// stores a schema once however many channels name it).
-struct SchemaRecord {
-    name: &'static str,
-    data: String,
-}
-
-impl SchemaRecord {
-    fn of<T: LogMessage>() -> Self {
-        SchemaRecord {
-            name: T::SCHEMA_NAME,
-            data: T::schema(),
-        }
-    }
-
-    /// Register `topic` with this schema; returns the channel id.
-    fn channel<W: Write + Seek>(
-        &self,
-        mcap: &mut mcap::Writer<W>,
-        topic: &str,
-    ) -> mcap::McapResult<u16> {
-        let id = mcap.add_schema(self.name, SCHEMA_ENCODING, self.data.as_bytes())?;
-        mcap.add_channel(id, topic, MESSAGE_ENCODING, &BTreeMap::new())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use std::io::Cursor;
 
     use super::*;
-    use crate::msg::{LogLevel, LogTime};
+    use crate::msg::{LogLevel, LogMessage, LogTime};
     use crate::topic::{parse_joint_topic, JointStream};
+    use crate::topic::{
+        CONFIG_TOPIC, EVENTS_TOPIC, LOG_TOPIC, OSC_IN_TOPIC, SIM_CONTACT_TOPIC, STATS_TOPIC,
+    };
 
     #[test]
     fn every_channel_is_registered_and_each_message_lands_on_its_topic() {

@@ -31,6 +31,9 @@ fn stats(ticks: u64, p99: f64, max: f64) -> StatsMsg {
         osc_rejected: 1,
         osc_foreign: 4,
         log_dropped: 0,
+        live_viewers: 0,
+        live_dropped: 0,
+        live_foreign: 0,
     }
 }
 

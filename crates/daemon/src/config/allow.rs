@@ -1,11 +1,32 @@
 //! `osc.allow`: the hosts that may send OSC, as addresses or CIDR ranges. The arm is strapped to a
-//! person, so once `osc.listen` is on a network address, only the hosts listed may move it.
+//! person, so once `osc.listen` is on a network address, only the hosts listed may move it. The
+//! live view's `foxglove.allow` is read the same way.
 
 use std::fmt;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr};
 use std::str::FromStr;
 
 use serde::Serialize;
+
+/// Hosts outside an allow list named in a WARN line each, the first time they come; from any
+/// more, they are only counted, so that a host spoofing many sources cannot flood the console.
+pub const FOREIGN_LOGGED: usize = 16;
+
+/// The first [`FOREIGN_LOGGED`] hosts outside an allow list that came, each to be logged once.
+#[derive(Debug, Default)]
+pub struct ForeignHosts(Vec<IpAddr>);
+
+impl ForeignHosts {
+    /// Note a datagram or connection from `ip`: `None` if it is not to be logged (seen before,
+    /// or the list is full), else `Some(last)`, `last` when it fills the list.
+    pub fn note(&mut self, ip: IpAddr) -> Option<bool> {
+        if self.0.len() >= FOREIGN_LOGGED || self.0.contains(&ip) {
+            return None;
+        }
+        self.0.push(ip);
+        Some(self.0.len() == FOREIGN_LOGGED)
+    }
+}
 
 /// One entry of `osc.allow`: an address range `addr/prefix` (a lone address is `/32` or `/128`).
 /// Host bits below the prefix are cleared when parsed, so `192.168.1.7/24` is `192.168.1.0/24`.
@@ -100,6 +121,24 @@ impl Serialize for IpRange {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_foreign_host_is_logged_once_and_only_the_first_sixteen() {
+        let mut hosts = ForeignHosts::default();
+        let ip = |i: u8| IpAddr::from([127, 0, 1, i]);
+        let mut logged = Vec::new();
+        for round in 0..3 {
+            for i in 0..40 {
+                if let Some(last) = hosts.note(ip(i)) {
+                    logged.push((round, i, last));
+                }
+            }
+        }
+        let expected: Vec<(i32, u8, bool)> = (0..FOREIGN_LOGGED as u8)
+            .map(|i| (0, i, usize::from(i) + 1 == FOREIGN_LOGGED))
+            .collect();
+        assert_eq!(logged, expected);
+    }
 
     fn r(s: &str) -> IpRange {
         s.parse().unwrap()

@@ -267,7 +267,7 @@ impl BusLoad {
 
 /// The divisors of `n`, largest first.
 fn divisors_desc(n: u32) -> impl Iterator<Item = u32> {
-    (1..=n).rev().filter(move |d| n % d == 0)
+    (1..=n).rev().filter(move |d| n.is_multiple_of(*d))
 }
 
 #[cfg(test)]

@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use dynamixel::instruction::ReadKind;
 use serde::Serialize;
 
-pub use allow::IpRange;
+pub use allow::{ForeignHosts, IpRange, FOREIGN_LOGGED};
 pub use budget::{
     goal_write_time, state_read_groups, state_read_time, BusBudget, BusLoad, BUDGET_FRACTION,
     STATE_ADDRESS, STATE_BYTES,
@@ -141,6 +141,8 @@ pub struct Settings {
     pub control_loop: LoopConfig,
     /// The OSC server and its replies.
     pub osc: OscConfig,
+    /// The live view for Foxglove.
+    pub foxglove: FoxgloveConfig,
     /// The MCAP log.
     pub log: LogConfig,
     /// The joints, in file order; a [`JointIndex`] of the [`Config`] indexes this (`[[joint]]` in
@@ -249,6 +251,51 @@ impl OscConfig {
     /// Whether a datagram from `ip` may be read.
     pub fn allows(&self, ip: IpAddr) -> bool {
         self.allow.iter().any(|r| r.contains(ip))
+    }
+}
+
+/// `[foxglove]`: the live view, a Foxglove WebSocket server with the log's topics and schemas.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FoxgloveConfig {
+    /// TCP address the server listens on; `None` (the default) = no live view.
+    pub listen: Option<SocketAddr>,
+    /// The hosts that may connect; any other is closed at once. Default [`IpRange::LOOPBACK`];
+    /// required once `listen` is not a loopback address, as for `osc.allow`.
+    pub allow: Vec<IpRange>,
+    /// How many of each joint stream's messages make one sent live.
+    pub decimate: Decimation,
+}
+
+impl FoxgloveConfig {
+    /// Whether a viewer at `ip` may connect.
+    pub fn allows(&self, ip: IpAddr) -> bool {
+        self.allow.iter().any(|r| r.contains(ip))
+    }
+}
+
+/// `foxglove.decimate`: one message in every `n` of a joint stream goes to the live view (1..=1000
+/// each). The defaults give 50 Hz, which draws the mount's 1.5 Hz ringing smoothly and keeps a
+/// viewer's cost small (each message is one WebSocket frame, one write to its socket). The
+/// global topics (events, stats, log lines, OSC in) are never decimated: each is rare and each
+/// counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Decimation {
+    /// `/joint/{name}/command`, one per control tick; default 20 (50 Hz at 1 kHz).
+    pub command: u32,
+    /// `/joint/{name}/state`, one per state read; default 4 (50 Hz at 200 Hz).
+    pub state: u32,
+    /// `/joint/{name}/link`, at the IMU's rate; default 10 (50 Hz from the simulated 500 Hz IMU).
+    pub link: u32,
+}
+
+impl Decimation {
+    /// The decimation of `stream`.
+    pub fn of(&self, stream: thirdarm_log::JointStream) -> u32 {
+        match stream {
+            thirdarm_log::JointStream::Command => self.command,
+            thirdarm_log::JointStream::State => self.state,
+            thirdarm_log::JointStream::Link => self.link,
+        }
     }
 }
 

@@ -20,6 +20,7 @@ pub(super) struct RawConfig {
     #[serde(rename = "loop")]
     pub control_loop: Option<S<RawLoop>>,
     pub osc: Option<S<RawOsc>>,
+    pub foxglove: Option<S<RawFoxglove>>,
     pub log: Option<S<RawLog>>,
     #[serde(default)]
     pub joint: Vec<S<RawJoint>>,
@@ -58,6 +59,24 @@ pub(super) struct RawOsc {
     pub allow: Option<S<Vec<S<String>>>>,
     pub telemetry_hz: Option<S<i64>>,
     pub max_ahead_s: Option<S<f64>>,
+}
+
+/// `[foxglove]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFoxglove {
+    pub listen: Option<S<String>>,
+    pub allow: Option<S<Vec<S<String>>>>,
+    pub decimate: Option<S<RawDecimate>>,
+}
+
+/// `foxglove.decimate = { ... }`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawDecimate {
+    pub command: Option<S<i64>>,
+    pub state: Option<S<i64>>,
+    pub link: Option<S<i64>>,
 }
 
 /// `[log]`.

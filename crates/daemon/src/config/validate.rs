@@ -18,9 +18,9 @@ use super::overrides::{Override, Overrides};
 use super::raw::{RawConfig, RawJoint, RawNote, RawShaper, S};
 use super::shaping::{design, ParamError};
 use super::{
-    BusConfig, BusPort, Config, ConfigError, FastSyncRead, IpRange, Joint, JointIndex, LogConfig,
-    LoopConfig, MidiNote, Note, OscConfig, SafetyConfig, Settings, ShaperConfig, ShaperSchedule,
-    SimArmLinks, SimConfig, Strike, MAX_JOINTS, SERVO_BAUDS,
+    BusConfig, BusPort, Config, ConfigError, Decimation, FastSyncRead, FoxgloveConfig, IpRange,
+    Joint, JointIndex, LogConfig, LoopConfig, MidiNote, Note, OscConfig, SafetyConfig, Settings,
+    ShaperConfig, ShaperSchedule, SimArmLinks, SimConfig, Strike, MAX_JOINTS, SERVO_BAUDS,
 };
 use shaper::{Family, ShaperType, DEFAULT_VTOL};
 
@@ -121,6 +121,7 @@ impl Ctx<'_> {
         let bus = self.bus(&raw)?;
         let control_loop = self.control_loop(&raw)?;
         let osc = self.osc(&raw, &control_loop)?;
+        let foxglove = self.foxglove(&raw)?;
         let log = self.log(&raw)?;
         let joints = self.joints(&raw.joint, &control_loop)?;
         let notes = self.notes(&raw.note, &joints)?;
@@ -130,6 +131,7 @@ impl Ctx<'_> {
             bus,
             control_loop,
             osc,
+            foxglove,
             log,
             joints,
             notes,
@@ -166,7 +168,7 @@ impl Ctx<'_> {
         let (rd, rd_span) = or_default(&b.return_delay_us, 500, &t);
         let return_delay_us: u32 =
             self.int("bus.return_delay_us", (rd, rd_span.clone()), 0..=508, " us")?;
-        if return_delay_us % 2 != 0 {
+        if !return_delay_us.is_multiple_of(2) {
             return Err(self.err(
                 rd_span,
                 format!(
@@ -219,9 +221,9 @@ impl Ctx<'_> {
             1..=i64::from(rate_hz),
             " Hz",
         )?;
-        if rate_hz % state_hz != 0 {
+        if !rate_hz.is_multiple_of(state_hz) {
             let near: Vec<String> = (1..=rate_hz)
-                .filter(|d| rate_hz % d == 0)
+                .filter(|d| rate_hz.is_multiple_of(*d))
                 .filter(|d| d.abs_diff(state_hz) * 2 <= state_hz)
                 .map(|d| d.to_string())
                 .collect();
@@ -282,7 +284,12 @@ impl Ctx<'_> {
                 self.err(reply_span, format!("osc.reply = {reply} is the listen address: replies would come back as input; use another port"))
             });
         }
-        let allow = self.allow(o.and_then(|o| o.allow.as_ref()), (listen, listen_span))?;
+        let allow = self.allow(
+            "osc",
+            o.and_then(|o| o.allow.as_ref()),
+            (listen, listen_span),
+            ("OSC", "move the arm", "send"),
+        )?;
         if !allow.iter().any(|r| r.contains(reply.ip())) {
             return Err(self.err(
                 reply_span,
@@ -311,18 +318,22 @@ impl Ctx<'_> {
         })
     }
 
-    /// `osc.allow`, or this host only when it is not given; a listen address other hosts can
-    /// reach (`0.0.0.0` included) needs it.
+    /// `{section}.allow`, or this host only when it is not given; a listen address other hosts
+    /// can reach (`0.0.0.0` included) needs it. `takes` says what the listen address takes from
+    /// the network, `risk` what a host of it could then do and `verb` what an allowed host does,
+    /// for the messages.
     fn allow(
         &self,
+        section: &str,
         allow: Option<&S<Vec<S<String>>>>,
         (listen, listen_span): (SocketAddr, Range<usize>),
+        (takes, risk, verb): (&str, &str, &str),
     ) -> Result<Vec<IpRange>> {
         let Some(allow) = allow else {
             if !listen.ip().is_loopback() {
                 return Err(self.err(
                     listen_span,
-                    format!("osc.listen = {listen} takes OSC from the network, where any host could move the arm: list the hosts that may send in osc.allow (e.g. allow = [\"192.168.1.20\", \"10.0.0.0/24\"]), or listen on 127.0.0.1"),
+                    format!("{section}.listen = {listen} takes {takes} from the network, where any host could {risk}: list the hosts that may {verb} in {section}.allow (e.g. allow = [\"192.168.1.20\", \"10.0.0.0/24\"]), or listen on 127.0.0.1"),
                 ));
             }
             return Ok(IpRange::LOOPBACK.to_vec());
@@ -330,7 +341,7 @@ impl Ctx<'_> {
         if allow.get_ref().is_empty() {
             return Err(self.err(
                 allow.span(),
-                "osc.allow = [] lets no host send: list addresses or ranges, or leave it out for this host only",
+                format!("{section}.allow = [] lets no host {verb}: list addresses or ranges, or leave it out for this host only"),
             ));
         }
         allow
@@ -340,11 +351,53 @@ impl Ctx<'_> {
                 entry.get_ref().parse::<IpRange>().map_err(|why| {
                     self.err(
                         entry.span(),
-                        format!("osc.allow: {why}; give an address (\"192.168.1.20\") or a CIDR range (\"10.0.0.0/24\")"),
+                        format!("{section}.allow: {why}; give an address (\"192.168.1.20\") or a CIDR range (\"10.0.0.0/24\")"),
                     )
                 })
             })
             .collect()
+    }
+
+    fn foxglove(&self, raw: &RawConfig) -> Result<FoxgloveConfig> {
+        let t = raw.foxglove.as_ref().map_or(0..0, |f| f.span());
+        let f = raw.foxglove.as_ref().map(|f| f.get_ref());
+        let listen = match f.and_then(|f| f.listen.as_ref()) {
+            Some(l) => Some((
+                self.addr("foxglove.listen", (l.get_ref().clone(), l.span()))?,
+                l.span(),
+            )),
+            None => None,
+        };
+        let allow = match &listen {
+            Some((addr, span)) => self.allow(
+                "foxglove",
+                f.and_then(|f| f.allow.as_ref()),
+                (*addr, span.clone()),
+                ("viewers", "watch the arm and the wearer", "watch"),
+            )?,
+            None => IpRange::LOOPBACK.to_vec(),
+        };
+        let d = f.and_then(|f| f.decimate.as_ref());
+        let dt = d.map_or(t.clone(), |d| d.span());
+        let d = d.map(|d| d.get_ref());
+        let every = |key: &str, v: Option<&S<i64>>, default: i64| -> Result<u32> {
+            self.int(
+                &format!("foxglove.decimate.{key}"),
+                or_default(&v.cloned(), default, &dt),
+                1..=1000,
+                "",
+            )
+        };
+        let decimate = Decimation {
+            command: every("command", d.and_then(|d| d.command.as_ref()), 20)?,
+            state: every("state", d.and_then(|d| d.state.as_ref()), 4)?,
+            link: every("link", d.and_then(|d| d.link.as_ref()), 10)?,
+        };
+        Ok(FoxgloveConfig {
+            listen: listen.map(|(a, _)| a),
+            allow,
+            decimate,
+        })
     }
 
     fn log(&self, raw: &RawConfig) -> Result<LogConfig> {
@@ -389,7 +442,7 @@ impl Ctx<'_> {
             20..=2540,
             " ms",
         )?;
-        if bus_watchdog_ms % 20 != 0 {
+        if !bus_watchdog_ms.is_multiple_of(20) {
             return Err(self.err(
                 w_span,
                 format!(

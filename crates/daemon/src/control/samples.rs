@@ -25,7 +25,7 @@ impl SampleClock {
     /// The grid of `rate_hz` samples a second (at least 1).
     pub fn new(rate_hz: u32) -> Self {
         let rate_hz = rate_hz.max(1);
-        let exact = NS_PER_S % u128::from(rate_hz) == 0;
+        let exact = NS_PER_S.is_multiple_of(u128::from(rate_hz));
         SampleClock {
             rate_hz,
             period_ns: if exact {

@@ -26,12 +26,14 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use thirdarm_log::{
-    ContactMsg, EventMsg, LinkMsg, LogMsg, LogWriter, OscInMsg, Outcome, RecoverError, WriteError,
+    Channels, ContactMsg, Encoded, Encoder, EventMsg, LinkMsg, LogMsg, OscInMsg, Outcome,
+    RecoverError, WriteError,
 };
 
 use crate::config::MidiNote;
 use crate::control::event::{BusState, RtEvent};
 use crate::control::records::RtRecord;
+use crate::live::{LiveCounts, LiveFeed};
 pub use file::{Created, FileSink, McapFile};
 
 /// How long the logger waits before trying a new file after a write error.
@@ -186,12 +188,14 @@ pub struct Logger {
 impl Logger {
     /// Start the logger thread. `rt` is the consumer end of the control thread's queue; `dropped`
     /// counts records either producer had to drop (a full queue), `fast_reads` the state reads a
-    /// fast sync read answered (the bus thread's count).
+    /// fast sync read answered (the bus thread's count). With `live`, every message written is
+    /// offered to the live view too.
     pub fn spawn(
         cfg: LoggerConfig,
         rt: rtrb::Consumer<RtRecord>,
         dropped: Arc<AtomicU64>,
         fast_reads: Arc<AtomicU64>,
+        live: Option<LiveFeed>,
         notify: NoticeFn,
     ) -> std::io::Result<Logger> {
         let (tx, rx) = mpsc::sync_channel(CHANNEL_CAPACITY);
@@ -205,6 +209,8 @@ impl Logger {
             osc_foreign: osc_foreign.clone(),
         };
         let worker = Worker {
+            enc: Encoder::new(Channels::new(&cfg.joints)),
+            live,
             cfg,
             rt,
             rx,
@@ -269,6 +275,9 @@ impl Drop for Logger {
 
 struct Worker {
     cfg: LoggerConfig,
+    /// Encodes each message once, for the file and the live view.
+    enc: Encoder,
+    live: Option<LiveFeed>,
     rt: rtrb::Consumer<RtRecord>,
     rx: Receiver<Record>,
     /// Records dropped by both producers (for `/stats`).
@@ -307,6 +316,9 @@ impl Worker {
             while let Ok(r) = self.rx.try_recv() {
                 self.record(r);
                 n += 1;
+            }
+            if let Some(live) = self.live.as_mut() {
+                live.send_due(Instant::now());
             }
             if last_flush.elapsed() >= flush_every {
                 last_flush = Instant::now();
@@ -446,22 +458,46 @@ impl Worker {
         true
     }
 
-    /// Write one message to the open file. Without one (logging stopped) the record is lost
-    /// and counted; the failure was reported.
-    fn write(&mut self, op: impl FnOnce(&mut LogWriter<FileSink>) -> Result<(), WriteError>) {
-        if !self.with_file(|f| Ok(op(f.writer())?)) {
-            self.lost += 1;
-            self.dropped.fetch_add(1, Ordering::Relaxed);
+    /// Encode one message, offer it to the live view and write it to the open file. Without a
+    /// file (logging stopped) it is lost to the log and counted; the failure was reported.
+    fn emit(
+        &mut self,
+        log_time: u64,
+        publish_time: u64,
+        encode: impl FnOnce(&mut Encoder) -> Result<Encoded<'_>, WriteError>,
+    ) {
+        let written = match encode(&mut self.enc) {
+            Ok(msg) => {
+                if let Some(live) = self.live.as_mut() {
+                    live.offer(msg, log_time);
+                }
+                match self.file.as_mut() {
+                    Some(f) => f
+                        .writer()
+                        .write_encoded(msg.channel, log_time, publish_time, msg.data)
+                        .map(|()| true),
+                    None => Ok(false),
+                }
+            }
+            Err(e) => Err(e),
+        };
+        match written {
+            Ok(true) => {}
+            Ok(false) => {
+                self.lost += 1;
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(e) => self.fail(e.into()),
         }
     }
 
     fn rt_record(&mut self, r: RtRecord) {
         match r {
             RtRecord::Command { t_ns, joint, msg } => {
-                self.write(|w| w.command(joint.get(), t_ns, &msg))
+                self.emit(t_ns, t_ns, |e| e.command(joint.get(), &msg))
             }
             RtRecord::State { t_ns, joint, msg } => {
-                self.write(|w| w.state(joint.get(), t_ns, &msg))
+                self.emit(t_ns, t_ns, |e| e.state(joint.get(), &msg))
             }
             RtRecord::Stats { t_ns, stats } => {
                 let msg = stats.to_msg(record::OtherCounts {
@@ -469,8 +505,12 @@ impl Worker {
                     osc_rejected: self.osc_rejected,
                     osc_foreign: self.osc_foreign.load(Ordering::Relaxed),
                     log_dropped: self.dropped.load(Ordering::Relaxed),
+                    live: self
+                        .live
+                        .as_ref()
+                        .map_or(LiveCounts::default(), LiveFeed::counts),
                 });
-                self.write(|w| w.stats(t_ns, &msg));
+                self.emit(t_ns, t_ns, |e| e.stats(&msg));
             }
             RtRecord::Event { t_ns, event } => {
                 let msg = record::event_msg(event, &self.cfg.joints);
@@ -509,7 +549,7 @@ impl Worker {
                     RtEvent::NoteScheduled { due_unix_ns, .. } => due_unix_ns,
                     _ => t_ns,
                 };
-                self.write(|w| w.event(t_ns, publish, &msg));
+                self.emit(t_ns, publish, |e| e.event(&msg));
             }
         }
     }
@@ -524,14 +564,14 @@ impl Worker {
                 if !msg.accepted {
                     self.osc_rejected += 1;
                 }
-                self.write(|w| w.osc_in(t_ns, publish_ns, &msg))
+                self.emit(t_ns, publish_ns, |e| e.osc_in(&msg))
             }
-            Record::Event { t_ns, msg } => self.write(|w| w.event(t_ns, t_ns, &msg)),
+            Record::Event { t_ns, msg } => self.emit(t_ns, t_ns, |e| e.event(&msg)),
             Record::Link { t_ns, joint, angle } => {
-                self.write(|w| w.link(joint, t_ns, &LinkMsg { angle }))
+                self.emit(t_ns, t_ns, |e| e.link(joint, &LinkMsg { angle }))
             }
-            Record::Log { t_ns, msg } => self.write(|w| w.log(t_ns, &msg)),
-            Record::Contact { t_ns, msg } => self.write(|w| w.sim_contact(t_ns, &msg)),
+            Record::Log { t_ns, msg } => self.emit(t_ns, t_ns, |e| e.log(&msg)),
+            Record::Contact { t_ns, msg } => self.emit(t_ns, t_ns, |e| e.sim_contact(&msg)),
         }
     }
 }

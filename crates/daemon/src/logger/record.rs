@@ -17,6 +17,7 @@ impl LoopStats {
             osc_rejected,
             osc_foreign,
             log_dropped,
+            live,
         } = others;
         StatsMsg {
             ticks: self.ticks,
@@ -34,6 +35,9 @@ impl LoopStats {
             osc_rejected,
             osc_foreign,
             log_dropped,
+            live_viewers: live.viewers,
+            live_dropped: live.dropped,
+            live_foreign: live.foreign,
         }
     }
 }
@@ -49,6 +53,8 @@ pub struct OtherCounts {
     pub osc_foreign: u64,
     /// Log records dropped.
     pub log_dropped: u64,
+    /// The live view's counts.
+    pub live: crate::live::LiveCounts,
 }
 
 /// The `/events` message of an event, with joint indices turned into names.

@@ -25,13 +25,21 @@ pub fn attach(sender: Option<LogSender>) {
     }
 }
 
+/// What is logged without `RUST_LOG`: `info`, but only the warnings of the Foxglove SDK, whose
+/// own lines (its inner port, each viewer) are not the operator's business, and nothing of its
+/// per-viewer connection task, which reports a viewer's network going away (a closed laptop, a
+/// dropped Wi-Fi) as an error: that is no fault of the arm, and the viewer sees it itself.
+pub const DEFAULT_FILTER: &str =
+    "info,foxglove=warn,foxglove::websocket::connected_client::poller=off";
+
 /// Install the process's subscriber: log lines to stderr (journald picks them up under systemd) and
-/// through [`McapLayer`] to the running MCAP log's `/log`; `RUST_LOG` filters, default `info`.
+/// through [`McapLayer`] to the running MCAP log's `/log`; `RUST_LOG` filters, default
+/// [`DEFAULT_FILTER`].
 /// Installing again (a second test in the same process) keeps the first subscriber.
 pub fn install() {
     use tracing_subscriber::prelude::*;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_FILTER));
     let _ = tracing_subscriber::registry()
         .with(filter)
         .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))

@@ -69,7 +69,7 @@ fn walk<'a>(
                 }
                 let size = be_u32(rest) as usize;
                 rest = &rest[4..];
-                if size == 0 || size % 4 != 0 {
+                if size == 0 || !size.is_multiple_of(4) {
                     return Err(Rejection::ElementSize { size });
                 }
                 if size > rest.len() {

@@ -21,7 +21,7 @@ use super::OscSink;
 use crate::address::{LINK, POSITION, SHAPER_ACTIVE};
 use crate::command::admit::{admit, ArmState, Shapers};
 use crate::command::{Command, Timed};
-use crate::config::{Config, IpRange, JointIndex};
+use crate::config::{Config, ForeignHosts, IpRange, JointIndex, FOREIGN_LOGGED};
 use crate::control::held::HELD;
 use crate::rejection::Rejection;
 use crate::telemetry::ActiveShaper;
@@ -29,10 +29,6 @@ use crate::telemetry::Telemetry;
 
 /// How often the server looks for a shaper change that has taken effect.
 pub const SHAPER_POLL: Duration = Duration::from_millis(10);
-/// Hosts outside `osc.allow` named in a WARN line each, the first time they send; from any more,
-/// datagrams are only counted, so that a host spoofing many sources cannot flood the console.
-pub const FOREIGN_LOGGED: usize = 16;
-
 /// The server's counters (messages; an undecodable datagram counts as one message).
 /// `received = accepted + rejected`; `queue_dropped` counts commands lost to a full control queue;
 /// `foreign` counts datagrams from outside `osc.allow`, which are none of the others.
@@ -179,22 +175,6 @@ struct Server {
     shaper_seen: Vec<u64>,
     shaper_addrs: Vec<String>,
     telemetry_addrs: Vec<(String, String)>,
-}
-
-/// The first [`FOREIGN_LOGGED`] hosts outside `osc.allow` that sent, each to be logged once.
-#[derive(Debug, Default)]
-struct ForeignHosts(Vec<IpAddr>);
-
-impl ForeignHosts {
-    /// Note a datagram from `ip`: `None` if it is not to be logged (seen before, or the list is
-    /// full), else `Some(last)`, `last` when it fills the list.
-    fn note(&mut self, ip: IpAddr) -> Option<bool> {
-        if self.0.len() >= FOREIGN_LOGGED || self.0.contains(&ip) {
-            return None;
-        }
-        self.0.push(ip);
-        Some(self.0.len() == FOREIGN_LOGGED)
-    }
 }
 
 /// The OSC side's view of the arm for [`admit`]: the designs the core published (until its first
@@ -440,28 +420,5 @@ impl Server {
                 self.replier.send(link, vec![OscType::Float(l as f32)]);
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn each_foreign_host_is_logged_once_and_only_the_first_sixteen() {
-        let mut hosts = ForeignHosts::default();
-        let ip = |i: u8| IpAddr::from([127, 0, 1, i]);
-        let mut logged = Vec::new();
-        for round in 0..3 {
-            for i in 0..40 {
-                if let Some(last) = hosts.note(ip(i)) {
-                    logged.push((round, i, last));
-                }
-            }
-        }
-        let expected: Vec<(i32, u8, bool)> = (0..FOREIGN_LOGGED as u8)
-            .map(|i| (0, i, usize::from(i) + 1 == FOREIGN_LOGGED))
-            .collect();
-        assert_eq!(logged, expected);
     }
 }

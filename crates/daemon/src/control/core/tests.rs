@@ -207,7 +207,7 @@ impl StickServo {
         if self.history.len() > self.delay + 1 {
             self.history.pop_front();
         }
-        if k % 5 != 0 {
+        if !k.is_multiple_of(5) {
             return;
         }
         let p = self.history[0].min(self.head);
