@@ -80,6 +80,41 @@ fn watch(addr: &str, at: &str) {
     assert_eq!(link["invalid"], 0, "{at}: {link}");
 }
 
+/// Run a `study run --web` line and answer its whole session on the page in headless
+/// Chromium, as a subject would (every item the middle of its scale); the answers land in the
+/// study's table.
+fn rate_on_the_page(sandbox: &Sandbox, line: &str, at: &str) {
+    let Some(python) = common::tools::python_with("selenium", "selenium") else {
+        return;
+    };
+    if common::tools::program("chromedriver", "chromium-driver").is_none() {
+        return;
+    }
+    // Its progress (the page's address among it) is on stdout: read it with the stderr.
+    let mut runner = Running::spawn(&mut sandbox.command(&format!("exec {line} 1>&2")));
+    let seen = runner.wait_line("rating page on http://", Duration::from_secs(60));
+    let addr = seen
+        .last()
+        .and_then(|l| l.split("rating page on http://").nth(1))
+        .and_then(|r| r.split('/').next())
+        .unwrap()
+        .to_string();
+    let out = Command::new(python)
+        .arg(repo().join("tests/clients/web_rating.py"))
+        .arg(format!("http://{addr}/"))
+        .arg(r#"{"default": 3, "comment": "from the guide"}"#)
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{at}: the page's session failed");
+    let status = runner.child.wait().unwrap();
+    assert!(status.success(), "{at}: the runner finished: {status}");
+    let table = std::fs::read_to_string(sandbox.at().join("study/ratings.csv")).unwrap();
+    let ratings = table.lines().filter(|l| l.contains(",rating,")).count();
+    assert_eq!(ratings, 9, "{at}: three blocks of three items: {table}");
+    assert!(table.contains("from the guide"), "{at}: {table}");
+}
+
 /// The command lines of a block (comments and blank lines left out).
 fn lines(body: &str) -> Vec<&str> {
     body.lines()
@@ -109,14 +144,18 @@ impl Running {
         }
     }
 
-    /// Wait at most `timeout` for a stderr line containing `text`; the lines seen.
+    /// Wait at most `timeout` for a stderr line containing `text`; the lines seen, that one
+    /// last.
     fn wait_line(&mut self, text: &str, timeout: Duration) -> Vec<String> {
         let deadline = Instant::now() + timeout;
         let mut seen = Vec::new();
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.lines.recv_timeout(left) {
-                Ok(l) if l.contains(text) => return seen,
+                Ok(l) if l.contains(text) => {
+                    seen.push(l);
+                    return seen;
+                }
                 Ok(l) => seen.push(l),
                 Err(_) => panic!("no line with {text:?} within {timeout:?}: {seen:#?}"),
             }
@@ -537,6 +576,10 @@ fn every_command_of_the_guide_runs() {
                     _ => panic!("{at}: dxl servos=IDS or dxl factory=N"),
                 }
             }
+            "web" => {
+                stop(&mut daemon);
+                rate_on_the_page(&sandbox, &lines(&b.body).join("\n"), &at);
+            }
             "install" => {
                 stop(&mut daemon);
                 for line in lines(&b.body) {
@@ -566,7 +609,7 @@ fn every_command_of_the_guide_runs() {
     stop(&mut daemon);
     check_udev_rule();
     for k in [
-        "build", "daemon", "client", "", "dxl", "install", "hardware", "toml",
+        "build", "daemon", "client", "", "dxl", "install", "hardware", "toml", "web",
     ] {
         assert!(
             kinds.iter().any(|x| x == k),

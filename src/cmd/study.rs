@@ -15,6 +15,7 @@ mod answers;
 mod dir;
 mod run;
 mod summary;
+mod web;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -32,7 +33,7 @@ pub struct Args {
 enum Command {
     /// Run one subject's session of a study protocol; run it again with the same subject to
     /// resume an interrupted session at its first block with incomplete ratings.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
     /// Summarise a study from its answers table(s) (ratings.csv) or the daemon's log(s).
     Summary(SummaryArgs),
 }
@@ -49,7 +50,9 @@ enum Command {
     thirdarm study run examples/study/protocol.toml --subject p01 --sim\n  \
     thirdarm run --config arm.toml --reply 127.0.0.1:7401 &   # a real arm\n  \
     thirdarm study run protocol.toml --subject p02 --daemon 127.0.0.1:7400 \
-    --tablet 192.168.1.30:9000 --tablet-listen 0.0.0.0:7402"
+    --tablet 192.168.1.30:9000 --tablet-listen 0.0.0.0:7402\n  \
+    thirdarm study run protocol.toml --subject p03 --sim --web 0.0.0.0:8080 \
+    --web-allow 192.168.1.0/24   # rate on http://THIS-HOST:8080/ from a tablet"
 )]
 pub struct RunArgs {
     /// The protocol file (TOML; examples/study/protocol.toml is a sample).
@@ -79,6 +82,15 @@ pub struct RunArgs {
     /// Where this runner receives the tablet's /study/rating, /study/choice, /study/comment.
     #[arg(long, value_name = "ADDR", requires = "tablet")]
     tablet_listen: Option<SocketAddr>,
+    /// Serve the rating page here (http://ADDR/): ratings, choice and comment are asked in the
+    /// browser of any tablet or laptop instead of in the terminal. Port 0 picks a free one
+    /// (printed).
+    #[arg(long, value_name = "ADDR", conflicts_with = "tablet")]
+    web: Option<SocketAddr>,
+    /// The hosts that may open the rating page, as addresses or CIDR ranges, comma-separated
+    /// (default: this host only). Needed to serve --web on a network address.
+    #[arg(long, value_name = "HOSTS", value_delimiter = ',', requires = "web")]
+    web_allow: Option<Vec<String>>,
     /// The running daemon's log file (its running line names it): the calibration block fits
     /// it. With --sim the runner knows it.
     #[arg(long, value_name = "FILE")]
@@ -126,7 +138,7 @@ pub struct SummaryArgs {
 /// Run `thirdarm study`.
 pub fn run(args: Args) -> CmdResult {
     match args.command {
-        Command::Run(a) => run::run(a),
+        Command::Run(a) => run::run(*a),
         Command::Summary(a) => summary::run(a),
     }
 }

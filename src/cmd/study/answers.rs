@@ -1,5 +1,5 @@
 //! Where a session's answers come from: the terminal (a prompt per question, asked again on bad
-//! input) or a tablet over OSC (docs/design.md, *User study*: `/study/ask...` out,
+//! input), the rating page in a browser ([`super::web`]) or a tablet over OSC (docs/design.md, *User study*: `/study/ask...` out,
 //! `/study/rating s i`, `/study/choice s`, `/study/comment s` in, each acknowledged or refused
 //! with the reason on the tablet's address). Either way an answer is handed to the caller's
 //! `store`, which keeps it on disk, before it is acknowledged: an acknowledged answer is never
@@ -14,6 +14,7 @@ use anyhow::{bail, Context};
 use rosc::{OscMessage, OscType};
 use thirdarm_study::protocol::Item;
 
+use super::web::WebPage;
 use crate::cmd::daemon_link::{messages, send_to};
 
 /// How often the tablet is asked again for what is still missing (a tablet that joined late or
@@ -30,6 +31,8 @@ pub enum Answers {
     Terminal,
     /// A tablet over OSC.
     Tablet(Tablet),
+    /// The rating page in a browser.
+    Web(WebPage),
 }
 
 impl Answers {
@@ -61,6 +64,7 @@ impl Answers {
                 ];
                 t.ratings(context, items, store)
             }
+            Answers::Web(w) => w.ratings((subject, block, condition), items, store),
         }
     }
 
@@ -86,6 +90,7 @@ impl Answers {
                 store,
             ),
             Answers::Tablet(t) => t.choice(options, store),
+            Answers::Web(w) => w.choice(options, store),
         }
     }
 
@@ -98,6 +103,7 @@ impl Answers {
                 store,
             ),
             Answers::Tablet(t) => t.comment(store),
+            Answers::Web(w) => w.comment(store),
         }
     }
 
@@ -106,6 +112,14 @@ impl Answers {
         match self {
             Answers::Terminal => 0,
             Answers::Tablet(t) => t.refused,
+            Answers::Web(w) => w.refused,
+        }
+    }
+
+    /// Every answer is given: a page says so.
+    pub fn finished(&self) {
+        if let Answers::Web(w) = self {
+            w.done();
         }
     }
 }
@@ -123,7 +137,7 @@ pub fn measure(name: &str, question: &str, store: &mut Store<'_, String>) -> any
 }
 
 /// A rating as typed: a whole number within the item's scale.
-fn rating(item: &Item, s: &str) -> Result<i64, String> {
+pub(super) fn rating(item: &Item, s: &str) -> Result<i64, String> {
     let v: i64 = s.parse().map_err(|_| {
         if s.is_empty() {
             "no answer".to_string()

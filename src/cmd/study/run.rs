@@ -10,15 +10,43 @@ use ident::estimate::Method;
 use ident::identify;
 use ident::read::{read_log, JointFilter};
 use rosc::OscType;
+use thirdarm_daemon::config::IpRange;
 use thirdarm_log::EventMsg;
 use thirdarm_study::protocol::{Calibration, Protocol, Shaping, Step};
 use thirdarm_study::table::{Kind, Progress, Row};
 
 use super::answers::{self, Answers, Tablet};
 use super::dir::StudyDir;
+use super::web::WebPage;
 use super::RunArgs;
 use crate::cmd::daemon_link::{self, Active, DaemonLink};
 use crate::outcome::{CmdError, CmdResult};
+
+/// The hosts `--web-allow` names, or this host only; a listen address other hosts can reach
+/// needs the list, as `osc.allow` does.
+fn web_allow(listen: SocketAddr, hosts: Option<&[String]>) -> Result<Vec<IpRange>, CmdError> {
+    let Some(hosts) = hosts else {
+        if !listen.ip().is_loopback() {
+            return Err(CmdError::Invalid(format!(
+                "--web {listen} serves the rating page to the network, where anyone could \
+                 answer for the subject: name the tablets with --web-allow (e.g. --web-allow \
+                 192.168.1.30 or 192.168.1.0/24), or serve on 127.0.0.1"
+            )));
+        }
+        return Ok(IpRange::LOOPBACK.to_vec());
+    };
+    hosts
+        .iter()
+        .map(|h| {
+            h.parse::<IpRange>().map_err(|why| {
+                CmdError::Invalid(format!(
+                    "--web-allow: {why}; give an address (192.168.1.30) or a CIDR range \
+                     (192.168.1.0/24)"
+                ))
+            })
+        })
+        .collect()
+}
 
 /// Run a session.
 pub fn run(args: RunArgs) -> CmdResult {
@@ -104,8 +132,22 @@ pub fn run(args: RunArgs) -> CmdResult {
     if args.plan {
         return Ok(());
     }
-    let mut answers = match (args.tablet, args.tablet_listen) {
-        (Some(tablet), Some(listen)) => Answers::Tablet(Tablet::bind(listen, tablet)?),
+    let mut answers = match (args.tablet, args.tablet_listen, args.web) {
+        (Some(tablet), Some(listen), _) => Answers::Tablet(Tablet::bind(listen, tablet)?),
+        (_, _, Some(listen)) => {
+            let allow = web_allow(listen, args.web_allow.as_deref())?;
+            let page = WebPage::bind(listen, allow.clone())?;
+            println!(
+                "rating page on http://{}/ for {}",
+                page.local_addr(),
+                allow
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            Answers::Web(page)
+        }
         _ => Answers::Terminal,
     };
     let mut link = if args.sim {
@@ -234,6 +276,7 @@ pub fn run(args: RunArgs) -> CmdResult {
     if !progress.commented {
         answers.comment(&mut |c: &String| session.keep(&link, Kind::Comment, 0, "", "", c))?;
     }
+    answers.finished();
     // Back to the design the session began with.
     link.switch(&targets(Shaping::Start, &joints, &start, None))?;
     let log = link.sim_log().map(|p| p.display().to_string());
