@@ -25,6 +25,7 @@ pub mod loopstats;
 pub mod osc;
 pub mod rejection;
 pub mod rt;
+pub mod server_thread;
 #[cfg(feature = "sim")]
 pub mod simarm;
 pub mod telemetry;

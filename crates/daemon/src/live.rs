@@ -21,7 +21,6 @@
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use foxglove::websocket::{ChannelView, Client, ServerListener};
@@ -30,6 +29,7 @@ use thirdarm_log::{ChannelIx, Channels, Encoded, Global, MESSAGE_ENCODING, SCHEM
 use tokio::sync::{mpsc, oneshot};
 
 use crate::config::{Decimation, ForeignHosts, FoxgloveConfig, IpRange, FOREIGN_LOGGED};
+use crate::server_thread::ServerThread;
 
 /// How often the logger hands what it kept to the live view: one wake-up of its thread, and of
 /// each viewer's connection, per batch instead of per message, which is most of what serving a
@@ -159,8 +159,7 @@ fn counts(c: &Counters) -> LiveCounts {
 /// The running live view; [`LiveView::shutdown`] (or dropping it) stops it.
 pub struct LiveView {
     addr: SocketAddr,
-    stop: Option<oneshot::Sender<()>>,
-    thread: Option<JoinHandle<()>>,
+    thread: ServerThread,
 }
 
 impl LiveView {
@@ -170,23 +169,8 @@ impl LiveView {
     }
 
     /// Stop the server and wait for its thread.
-    pub fn shutdown(mut self) {
-        self.stop_and_join();
-    }
-
-    fn stop_and_join(&mut self) {
-        if let Some(stop) = self.stop.take() {
-            let _ = stop.send(());
-        }
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for LiveView {
-    fn drop(&mut self) {
-        self.stop_and_join();
+    pub fn shutdown(self) {
+        self.thread.stop();
     }
 }
 
@@ -255,28 +239,21 @@ pub fn spawn(
         (Some((door, inner)), local)
     };
     let (feed, rx) = LiveFeed::new(raw.clone(), channels, &cfg.decimate, counters.clone());
-    let (stop, stopped) = oneshot::channel();
     let allow = cfg.allow.clone();
-    let thread = std::thread::Builder::new()
-        .name("thirdarm-live".into())
-        .spawn(move || {
-            runtime.block_on(async move {
-                let door = door
-                    .map(|(door, inner)| tokio::spawn(front_door(door, inner, allow, counters)));
-                forward(rx, &raw, stopped).await;
-                if let Some(d) = door {
-                    d.abort();
-                }
-                server.stop().wait().await;
-                // The channels go with the context; nothing is logged on them any more.
-                drop(ctx);
-            })
-        })?;
+    let thread = ServerThread::spawn("thirdarm-live", runtime, move |stopped| async move {
+        let door = door.map(|(door, inner)| tokio::spawn(front_door(door, inner, allow, counters)));
+        forward(rx, &raw, stopped).await;
+        if let Some(d) = door {
+            d.abort();
+        }
+        server.stop().wait().await;
+        // The channels go with the context; nothing is logged on them any more.
+        drop(ctx);
+    })?;
     Ok((
         LiveView {
             addr: local,
-            stop: Some(stop),
-            thread: Some(thread),
+            thread,
         },
         feed,
     ))

@@ -5,6 +5,7 @@
 
 use std::sync::Arc;
 
+use crate::error::WriteError;
 use crate::msg::{
     CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogMessage, LogMsg, OscInMsg, StateMsg,
     StatsMsg,
@@ -13,7 +14,6 @@ use crate::topic::{
     parse_joint_topic, JointStream, CONFIG_TOPIC, EVENTS_TOPIC, LOG_TOPIC, OSC_IN_TOPIC,
     SIM_CONTACT_TOPIC, STATS_TOPIC,
 };
-use crate::writer::WriteError;
 
 /// A topic that is not per joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -6,6 +6,7 @@
 //!   `/stats`, `/log`, `/config`).
 //! - [`msg`]: one type per topic, serialised as JSON ([`MESSAGE_ENCODING`]), whose JSON Schema
 //!   ([`SCHEMA_ENCODING`]) is derived from the type ([`LogMessage::schema`]).
+//! - [`error`]: why a message could not be encoded or written.
 //! - [`channels`]: every channel of a log in one list, and the [`Encoder`] of each topic's type;
 //!   the writer and the daemon's live view both use them.
 //! - [`writer`]: the one [`LogWriter`], which registers every channel and writes each topic's
@@ -19,6 +20,7 @@
 //! described for people in docs/design.md, *MCAP contract*.
 
 pub mod channels;
+pub mod error;
 pub mod linear;
 pub mod lock;
 pub mod msg;
@@ -27,6 +29,7 @@ pub mod topic;
 pub mod writer;
 
 pub use channels::{ChannelIx, ChannelSpec, Channels, Encoded, Encoder, Global};
+pub use error::WriteError;
 pub use msg::{
     CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogLevel, LogMessage, LogMsg, LogTime,
     OscInMsg, StateMsg, StatsMsg, MESSAGE_ENCODING, SCHEMA_ENCODING,
@@ -36,4 +39,4 @@ pub use topic::{
     command_topic, link_topic, parse_joint_topic, state_topic, JointStream, CONFIG_TOPIC,
     EVENTS_TOPIC, LOG_TOPIC, OSC_IN_TOPIC, SIM_CONTACT_TOPIC, STATS_TOPIC,
 };
-pub use writer::{LogWriter, WriteError};
+pub use writer::LogWriter;

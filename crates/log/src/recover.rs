@@ -18,10 +18,11 @@ use std::path::{Path, PathBuf};
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::LinearReadEvent;
 
+use crate::error::WriteError;
 use crate::linear;
 use crate::lock::try_lock_exclusive;
 use crate::topic::parse_joint_topic;
-use crate::writer::{LogWriter, WriteError};
+use crate::writer::LogWriter;
 
 /// Chunk size of a recovered file: it is written in one go, so chunks close by size only; this is
 /// the daemon's own cap on a chunk.

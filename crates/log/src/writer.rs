@@ -8,27 +8,11 @@ use std::io::{Seek, Write};
 use mcap::records::MessageHeader;
 
 use crate::channels::{ChannelIx, Channels, Encoded, Encoder};
+use crate::error::WriteError;
 use crate::msg::{
     CommandMsg, ConfigMsg, ContactMsg, EventMsg, LinkMsg, LogMsg, OscInMsg, StateMsg, StatsMsg,
     MESSAGE_ENCODING, SCHEMA_ENCODING,
 };
-
-/// Why a message could not be written.
-#[derive(Debug, thiserror::Error)]
-pub enum WriteError {
-    /// The MCAP layer failed (I/O, compression).
-    #[error(transparent)]
-    Mcap(#[from] mcap::McapError),
-    /// A message did not serialise (it cannot happen with this crate's types; kept honest).
-    #[error("a log message did not serialise")]
-    Json(#[from] serde_json::Error),
-    /// A joint index beyond the joints the file was created with.
-    #[error("no joint #{0} in the log's channel list")]
-    NoJoint(usize),
-    /// A message copied from another file on a topic the contract does not have.
-    #[error("topic {0} is not in the thirdarm log contract")]
-    NoTopic(String),
-}
 
 /// An MCAP log being written, with every channel of [`Channels`] registered up front: joints
 /// first, in the order given, then `/osc/in`, `/events`, `/stats`, `/log`, `/config`,
@@ -108,7 +92,7 @@ impl<W: Write + Seek> LogWriter<W> {
         let id = *self
             .ids
             .get(channel.get())
-            .ok_or(WriteError::NoJoint(channel.get()))?;
+            .ok_or(WriteError::NoChannel(channel.get()))?;
         write_message(
             &mut self.mcap,
             &mut self.sequence,

@@ -11,7 +11,6 @@
 
 use std::net::{IpAddr, SocketAddr};
 use std::sync::{mpsc, Arc, Mutex};
-use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -22,6 +21,7 @@ use axum::routing::get;
 use axum::Router;
 use serde::{Deserialize, Serialize};
 use thirdarm_daemon::config::{ForeignHosts, IpRange};
+use thirdarm_daemon::server_thread::ServerThread;
 use thirdarm_study::protocol::Item;
 use tokio::sync::oneshot;
 
@@ -109,8 +109,8 @@ pub struct WebPage {
     /// Answers refused so far.
     pub refused: usize,
     addr: SocketAddr,
-    stop: Option<oneshot::Sender<()>>,
-    thread: Option<JoinHandle<()>>,
+    /// Stops the server when the page goes.
+    _thread: ServerThread,
 }
 
 impl WebPage {
@@ -135,35 +135,29 @@ impl WebPage {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()?;
-        let (stop, stopped) = oneshot::channel::<()>();
         let app = Router::new()
             .route("/", get(page))
             .route("/state", get(state))
             .route("/answer", axum::routing::post(answer))
             .with_state(server.clone());
-        let thread = std::thread::Builder::new()
-            .name("study-web".into())
-            .spawn(move || {
-                runtime.block_on(async move {
-                    let Ok(listener) = tokio::net::TcpListener::from_std(socket) else {
-                        eprintln!("the rating page's socket could not be used");
-                        return;
-                    };
-                    let service = app.into_make_service_with_connect_info::<SocketAddr>();
-                    let _ = axum::serve(listener, service)
-                        .with_graceful_shutdown(async {
-                            let _ = stopped.await;
-                        })
-                        .await;
+        let thread = ServerThread::spawn("study-web", runtime, move |stopped| async move {
+            let Ok(listener) = tokio::net::TcpListener::from_std(socket) else {
+                eprintln!("the rating page's socket could not be used");
+                return;
+            };
+            let service = app.into_make_service_with_connect_info::<SocketAddr>();
+            let _ = axum::serve(listener, service)
+                .with_graceful_shutdown(async {
+                    let _ = stopped.await;
                 })
-            })?;
+                .await;
+        })?;
         Ok(WebPage {
             server,
             posted,
             refused: 0,
             addr,
-            stop: Some(stop),
-            thread: Some(thread),
+            _thread: thread,
         })
     }
 
@@ -330,17 +324,6 @@ impl WebPage {
     /// The session is over: the page says so.
     pub fn done(&self) {
         self.show(Asked::Done);
-    }
-}
-
-impl Drop for WebPage {
-    fn drop(&mut self) {
-        if let Some(stop) = self.stop.take() {
-            let _ = stop.send(());
-        }
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
     }
 }
 

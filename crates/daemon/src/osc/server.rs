@@ -7,7 +7,6 @@ use std::io;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use rosc::OscType;
@@ -24,6 +23,7 @@ use crate::command::{Command, Timed};
 use crate::config::{Config, ForeignHosts, IpRange, JointIndex, FOREIGN_LOGGED};
 use crate::control::held::HELD;
 use crate::rejection::Rejection;
+use crate::server_thread::ServerThread;
 use crate::telemetry::ActiveShaper;
 use crate::telemetry::Telemetry;
 
@@ -61,8 +61,7 @@ pub struct OscStats {
 pub struct OscHandle {
     counters: Arc<Counters>,
     local_addr: SocketAddr,
-    stop: Option<oneshot::Sender<()>>,
-    thread: Option<JoinHandle<()>>,
+    thread: ServerThread,
 }
 
 impl OscHandle {
@@ -84,23 +83,8 @@ impl OscHandle {
     }
 
     /// Stop the server and wait for its thread.
-    pub fn shutdown(mut self) {
-        self.stop_and_join();
-    }
-
-    fn stop_and_join(&mut self) {
-        if let Some(stop) = self.stop.take() {
-            let _ = stop.send(());
-        }
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for OscHandle {
-    fn drop(&mut self) {
-        self.stop_and_join();
+    pub fn shutdown(self) {
+        self.thread.stop();
     }
 }
 
@@ -117,7 +101,6 @@ pub fn spawn(
     socket.set_nonblocking(true)?;
     let local_addr = socket.local_addr()?;
     let counters = Arc::new(Counters::default());
-    let (stop, stopped) = oneshot::channel();
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -145,16 +128,13 @@ pub fn spawn(
             .collect(),
     };
     let telemetry_hz = cfg.osc.telemetry_hz;
-    let thread = std::thread::Builder::new()
-        .name("osc".into())
-        .spawn(move || {
-            runtime.block_on(server.run(socket, telemetry_hz, stopped));
-        })?;
+    let thread = ServerThread::spawn("osc", runtime, move |stopped| {
+        server.run(socket, telemetry_hz, stopped)
+    })?;
     Ok(OscHandle {
         counters,
         local_addr,
-        stop: Some(stop),
-        thread: Some(thread),
+        thread,
     })
 }
 
