@@ -118,6 +118,16 @@ fn a_viewer_and_one_that_stops_reading_cost_the_loop_and_the_cpu_nothing() {
         count(&stalled),
         last["live_dropped"]
     );
+    assert!(
+        none.live < 0.05,
+        "without a viewer the live view's thread used {:.3} % of a core",
+        none.live
+    );
+    assert!(
+        one.live > 0.02,
+        "the live view's thread was not measured ({:.3} % of a core with a viewer)",
+        one.live
+    );
     for (what, ph, share) in [
         ("one viewer", &one, shares[1]),
         ("and a stalled one", &two, shares[2]),

@@ -33,9 +33,8 @@ use crate::server_thread::ServerThread;
 
 /// How often the logger hands what it kept to the live view: one wake-up of its thread, and of
 /// each viewer's connection, per batch instead of per message, which is most of what serving a
-/// viewer costs (measured: with batches of 20 ms a viewer of the layout's topics cost the
-/// thread 0.30 % of a core, with 100 ms 0.18 %). A viewer's plots then move on ten times a
-/// second, each message still at its own time.
+/// viewer costs. A viewer's plots then move on ten times a second, each message still at its
+/// own time.
 pub const BATCH_EVERY: Duration = Duration::from_millis(100);
 /// Batches the queue to the live view holds before the logger drops (two seconds' worth).
 pub const QUEUE_BATCHES: usize = 20;
