@@ -1,6 +1,7 @@
 //! Identification end to end: the daemon records five unshaped 1.45 rad shoulder moves on the
 //! simulated arm, and `thirdarm ident fit` recovers the simulated mount's forced model from that
-//! log alone, as it would from a rehearsal on the real arm.
+//! log alone, as it would from a rehearsal on the real arm; and a mount drifted by `sim.drift`
+//! is the one it fits.
 
 mod common;
 
@@ -17,19 +18,8 @@ const TARGETS: [f32; 5] = [1.45, 0.0, 1.45, 0.0, 1.45];
 /// envelope exp(-zeta wn t) falls to 10 % in another 2.5 s.
 const RING: Duration = Duration::from_millis(3000);
 
-#[test]
-fn five_unshaped_moves_recorded_on_the_sim_recover_the_mounts_forced_model() {
-    // The simulated servos advance over a stall of their thread before they read the goals that
-    // arrived meanwhile, so on a loaded machine a stall longer than the 100 ms default trips
-    // their Bus Watchdog and freezes every later move (measured: a 150 ms stall leaves the
-    // register at 255 and the shoulder deaf). This test is about identification: allow the
-    // longest watchdog the servos have.
-    let d = start(|o| o.push(Override::new("test", "safety.bus_watchdog_ms", 2540)));
-    let (wn, zeta) = (
-        d.daemon.config().sim.mount_wn,
-        d.daemon.config().sim.mount_zeta,
-    );
-
+/// Record the five unshaped moves on `d` and fit the log with `thirdarm ident fit`: its JSON.
+fn record_and_fit(d: SimDaemon) -> serde_json::Value {
     // Unshaped moves: the switch hands over gradually, so give it time before the first move.
     d.send("/arm/shaper/enable", vec![OscType::Int(0)]);
     std::thread::sleep(Duration::from_millis(1500));
@@ -51,8 +41,26 @@ fn five_unshaped_moves_recorded_on_the_sim_recover_the_mounts_forced_model() {
         "ident fit failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("stdout is one JSON object");
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
+}
+
+/// The simulated servos advance over a stall of their thread before they read the goals that
+/// arrived meanwhile, so on a loaded machine a stall longer than the 100 ms default trips their
+/// Bus Watchdog and freezes every later move (measured: a 150 ms stall leaves the register at
+/// 255 and the shoulder deaf). These tests are about identification: allow the longest watchdog
+/// the servos have.
+fn longest_watchdog() -> Override {
+    Override::new("test", "safety.bus_watchdog_ms", 2540)
+}
+
+#[test]
+fn five_unshaped_moves_recorded_on_the_sim_recover_the_mounts_forced_model() {
+    let d = start(|o| o.push(longest_watchdog()));
+    let (wn, zeta) = (
+        d.daemon.config().sim.mount_wn,
+        d.daemon.config().sim.mount_zeta,
+    );
+    let v = record_and_fit(d);
     let (got_wn, got_zeta) = (v["wn"].as_f64().unwrap(), v["zeta"].as_f64().unwrap());
     eprintln!(
         "mount wn {wn}, zeta {zeta}; fitted wn {got_wn:.4} ({:+.2} %), zeta {got_zeta:.4} ({:+.1} %), {} segments",
@@ -75,6 +83,38 @@ fn five_unshaped_moves_recorded_on_the_sim_recover_the_mounts_forced_model() {
     assert!(
         segments.iter().all(|s| s["experiment"] == "forced"),
         "every move's ringing is a forced segment: {v}"
+    );
+    assert!(
+        (got_wn / wn - 1.0).abs() <= 0.01,
+        "wn {got_wn} vs {wn}: {v}"
+    );
+    assert!(
+        (got_zeta / zeta - 1.0).abs() <= 0.10,
+        "zeta {got_zeta} vs {zeta}: {v}"
+    );
+}
+
+/// A mount drifted before the first move (`sim.drift`, a step at 0 s to 0.85 of its wn and 1.3
+/// of its zeta) is the mount `ident` fits: the drift reaches the simulated physics the daemon
+/// drives, not only the simulator's own tests.
+#[test]
+fn a_drifted_mount_is_the_mount_ident_fits() {
+    let text = BUILTIN_SIM.replace(
+        "[sim]\n",
+        "[sim]\ndrift = { kind = \"step\", wn = 0.85, zeta = 1.3, at_s = 0 }\n",
+    );
+    let d = start_from(Some(&text), false, &[longest_watchdog()]);
+    let (wn, zeta) = (
+        0.85 * d.daemon.config().sim.mount_wn,
+        1.3 * d.daemon.config().sim.mount_zeta,
+    );
+    let v = record_and_fit(d);
+    let (got_wn, got_zeta) = (v["wn"].as_f64().unwrap(), v["zeta"].as_f64().unwrap());
+    eprintln!(
+        "drifted mount wn {wn:.4}, zeta {zeta:.4}; fitted wn {got_wn:.4} ({:+.2} %), zeta \
+         {got_zeta:.4} ({:+.1} %)",
+        100.0 * (got_wn / wn - 1.0),
+        100.0 * (got_zeta / zeta - 1.0)
     );
     assert!(
         (got_wn / wn - 1.0).abs() <= 0.01,

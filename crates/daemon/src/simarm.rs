@@ -21,10 +21,12 @@ use rand_distr::{Distribution, Normal};
 use shaper::{DiscretePlant, Hold, SecondOrder};
 
 use crate::cell::AtomicF64;
-use crate::config::{Config, SimArmLinks};
+use crate::config::{Config, DriftConfig, SimArmLinks};
 use crate::control::dxl_link::{DxlLink, Excuse};
 use crate::logger::{LogSender, Record};
+use drift::Drift;
 
+pub mod drift;
 pub mod drums;
 pub mod pose;
 
@@ -135,8 +137,10 @@ pub struct ElasticMount {
     model: SecondOrder,
     /// The links whose elbow sets the inertia, and where the elbow is.
     arm: Option<(SimArmLinks, Arc<Pose>)>,
-    /// The plant as discretised: for which step (s) and elbow angle (rad).
-    plant: Option<(f64, f64, DiscretePlant)>,
+    /// The plant as discretised: for which step (s), elbow angle (rad) and drift factors.
+    plant: Option<(f64, f64, (f64, f64), DiscretePlant)>,
+    /// How the mount changes with simulated time (`sim.drift`).
+    drift: Drift,
     angle: Arc<LinkAngle>,
     imu: Option<(LogSender, usize)>,
     /// The IMU's error: white noise and constant offset, rad.
@@ -148,6 +152,10 @@ pub struct ElasticMount {
 /// An elbow move smaller than this (rad) keeps the mount's discretisation: it changes wn by
 /// under 1e-5 of itself.
 const REDISCRETISE_RAD: f64 = 1e-4;
+/// A drift of the mount's factors smaller than this keeps its discretisation.
+const REDISCRETISE_DRIFT: f64 = 1e-5;
+/// The drifted damping ratio is held below this (a walk could carry it past 1).
+const MAX_DRIFTED_ZETA: f64 = 0.99;
 
 impl ElasticMount {
     /// A mount of natural frequency `wn` (rad/s) and damping `zeta`, at rest at `position`.
@@ -177,6 +185,7 @@ impl ElasticMount {
                 model,
                 arm: None,
                 plant: None,
+                drift: Drift::new(DriftConfig::None),
                 angle: angle.clone(),
                 imu,
                 imu_error: None,
@@ -203,14 +212,31 @@ impl ElasticMount {
         self
     }
 
-    /// The elbow angle now (0, collinear, without an arm) and the mount there.
-    fn mount_now(&self) -> (f64, SecondOrder) {
-        let Some((links, pose)) = &self.arm else {
-            return (0.0, self.model);
+    /// The mount changes during the run as `drift` says.
+    pub fn with_drift(mut self, drift: DriftConfig) -> Self {
+        self.drift = Drift::new(drift);
+        self
+    }
+
+    /// The drift's factors now, and the collinear pose's wn and zeta with them.
+    fn drifted(&mut self) -> ((f64, f64), f64, f64) {
+        let f = self.drift.factors(self.clock.elapsed_ns as f64 * 1e-9);
+        let zeta = (self.model.zeta() * f.1).min(MAX_DRIFTED_ZETA);
+        (f, self.model.wn() * f.0, zeta)
+    }
+
+    /// The elbow angle now (0, collinear, without an arm), the drift's factors, and the mount
+    /// there and then.
+    fn mount_now(&mut self) -> (f64, (f64, f64), SecondOrder) {
+        let (f, wn0, zeta0) = self.drifted();
+        let (q, (wn, zeta)) = match &self.arm {
+            Some((links, pose)) => {
+                let q = pose.get(links.elbow.get());
+                (q, links.mount_at(q, wn0, zeta0))
+            }
+            None => (0.0, (wn0, zeta0)),
         };
-        let q = pose.get(links.elbow.get());
-        let (wn, zeta) = links.mount_at(q, self.model.wn(), self.model.zeta());
-        (q, SecondOrder::new(wn, zeta).unwrap_or(self.model))
+        (q, f, SecondOrder::new(wn, zeta).unwrap_or(self.model))
     }
 }
 
@@ -220,13 +246,19 @@ impl HornLoad for ElasticMount {
             return 0.0;
         }
         let start = self.angle.get();
-        let (q, model) = self.mount_now();
-        // Re-discretise only when the simulator changes its step or the elbow moves.
+        let (q, f, model) = self.mount_now();
+        // Re-discretise only when the simulator changes its step, the elbow moves or the mount
+        // drifts.
+        let near = |a: (f64, f64)| {
+            (a.0 - f.0).abs() < REDISCRETISE_DRIFT && (a.1 - f.1).abs() < REDISCRETISE_DRIFT
+        };
         let plant = match &mut self.plant {
-            Some((d, at, p)) if *d == dt && (*at - q).abs() < REDISCRETISE_RAD => p,
+            Some((d, at, fa, p)) if *d == dt && (*at - q).abs() < REDISCRETISE_RAD && near(*fa) => {
+                p
+            }
             slot => {
                 let (position, velocity, input) = match slot {
-                    Some((_, _, p)) => (p.position(), p.velocity(), p.input()),
+                    Some((_, _, _, p)) => (p.position(), p.velocity(), p.input()),
                     None => (start, 0.0, horn),
                 };
                 let mut p = match model.discretize(dt, Hold::First) {
@@ -234,7 +266,7 @@ impl HornLoad for ElasticMount {
                     Err(_) => return 0.0,
                 };
                 p.set_state(position, velocity, input);
-                &mut slot.insert((dt, q, p)).2
+                &mut slot.insert((dt, q, f, p)).3
             }
         };
         let link = plant.step(horn);
@@ -256,8 +288,9 @@ impl HornLoad for ElasticMount {
                 });
             }
         }
-        // The spring's stiffness is the collinear pose's inertia times its wn^2 at every pose.
-        let wn0 = self.model.wn();
+        // The spring's stiffness is the collinear pose's inertia times its (drifted) wn^2 at
+        // every pose.
+        let wn0 = self.model.wn() * f.0;
         LINK_INERTIA * wn0 * wn0 * (link - horn)
     }
 }
@@ -309,7 +342,9 @@ pub fn parts(
         mount_joint.rest,
         imu.map(|s| (s, mount_ix)),
     )?;
-    let mount = mount.with_imu_error(cfg.sim.imu_noise, cfg.sim.imu_bias, cfg.sim.imu_seed);
+    let mount = mount
+        .with_imu_error(cfg.sim.imu_noise, cfg.sim.imu_bias, cfg.sim.imu_seed)
+        .with_drift(cfg.sim.drift);
     let mount = match cfg.sim.arm {
         Some(links) => mount.with_arm(links, pose.clone()),
         None => mount,
@@ -550,6 +585,77 @@ mod tests {
             last = y;
         }
         crossings[2] - crossings[1]
+    }
+
+    /// A mount drifted 10 % down in frequency and 50 % up in damping rings at the drifted mode:
+    /// the damped period 2 pi / (wn sqrt(1 - zeta^2)) of wn = 0.9 x 9.62, zeta = 1.5 x 0.1.
+    #[test]
+    fn a_drifted_mount_rings_at_the_drifted_mode() {
+        let (m, link) = ElasticMount::new(9.62, 0.1, 0.0, None).unwrap();
+        let mut m = m.with_drift(DriftConfig::Step {
+            wn: 0.9,
+            zeta: 1.5,
+            at_s: 0.0,
+        });
+        let (wn, zeta) = (9.62 * 0.9, 0.15f64);
+        let want = 2.0 * std::f64::consts::PI / (wn * (1.0 - zeta * zeta).sqrt());
+        let period = ringing_period(&mut m, &link);
+        assert!(
+            (period / want - 1.0).abs() < 2e-3,
+            "period {period} vs {want}"
+        );
+    }
+
+    /// A drift named in the configuration reaches the mount; a key of another kind, or a
+    /// damping ratio drifted past 1, is refused with the reason.
+    #[test]
+    fn sim_drift_is_read_from_the_configuration_and_checked() {
+        let with = |drift: &str| {
+            let text = crate::config::BUILTIN_SIM_TOML
+                .replace("[sim]\n", &format!("[sim]\ndrift = {drift}\n"));
+            Config::parse_with(&text, "test", &[]).map(|c| c.sim.drift)
+        };
+        assert_eq!(
+            with("{ kind = \"ramp\", wn = 0.9, over_s = 600 }").unwrap(),
+            DriftConfig::Ramp {
+                wn: 0.9,
+                zeta: 1.0,
+                start_s: 0.0,
+                over_s: 600.0
+            }
+        );
+        assert!(matches!(
+            with("{ kind = \"walk\", wn_rms = 0.05, seed = 3 }").unwrap(),
+            DriftConfig::Walk { seed: 3, .. }
+        ));
+        let err = with("{ kind = \"step\", wn = 0.9, over_s = 5 }")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("sim.drift.over_s is not a key of a step drift"),
+            "{err}"
+        );
+        let err = with("{ kind = \"step\", zeta = 20, at_s = 1 }")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sim.drift.zeta = 20 is out of range"), "{err}");
+        let text = crate::config::BUILTIN_SIM_TOML
+            .replace("mount_zeta = 0.094", "mount_zeta = 0.5")
+            .replace(
+                "[sim]\n",
+                "[sim]\ndrift = { kind = \"step\", zeta = 2.5, at_s = 1 }\n",
+            );
+        let err = Config::parse_with(&text, "test", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("damping ratio 1.25") && err.contains("it must stay below 1"),
+            "{err}"
+        );
+        let err = with("{ kind = \"ramp\", wn = 0.9 }")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("a ramp drift needs sim.drift.over_s"), "{err}");
     }
 
     /// With the built-in arm's links, bending the elbow to its limit (1.5 rad) raises the

@@ -450,6 +450,50 @@ pub struct SimConfig {
     pub imu_bias: f64,
     /// Seed of the IMU's noise, so that a run repeats; default 1.
     pub imu_seed: u64,
+    /// How the mount changes during the run; default [`DriftConfig::None`].
+    pub drift: DriftConfig,
+}
+
+/// `sim.drift`: the simulated mount's wn and zeta are the configured ones times factors that
+/// change with simulated time, for testing what follows the wearer.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum DriftConfig {
+    /// The mount stays as configured.
+    None,
+    /// From 1 at `start_s` to the factors `wn` and `zeta` at `start_s + over_s`, linearly, then
+    /// held.
+    Ramp {
+        /// Factor of wn at the end ([0.5, 2]).
+        wn: f64,
+        /// Factor of zeta at the end ([0.2, 5]; the drifted zeta stays below 1).
+        zeta: f64,
+        /// When the ramp starts, s of simulated time (>= 0).
+        start_s: f64,
+        /// How long it takes, s (> 0).
+        over_s: f64,
+    },
+    /// The factors `wn` and `zeta` from `at_s` on.
+    Step {
+        /// Factor of wn after the step ([0.5, 2]).
+        wn: f64,
+        /// Factor of zeta after the step ([0.2, 5]; the drifted zeta stays below 1).
+        zeta: f64,
+        /// When, s of simulated time (>= 0).
+        at_s: f64,
+    },
+    /// The logs of the factors walk at random (Gaussian steps each second, seeded), spreading
+    /// by `wn_rms` and `zeta_rms` over `tau_s`.
+    Walk {
+        /// Rms of the log of the wn factor after `tau_s` ([0, 0.5]).
+        wn_rms: f64,
+        /// Rms of the log of the zeta factor after `tau_s` ([0, 1]).
+        zeta_rms: f64,
+        /// The time over which the walk spreads by its rms, s (> 0).
+        tau_s: f64,
+        /// Seed, so that a run repeats.
+        seed: u64,
+    },
 }
 
 /// The two links of a planar arm whose elbow sets the shoulder mount's inertia.

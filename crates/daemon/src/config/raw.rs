@@ -159,6 +159,23 @@ pub(super) struct RawSim {
     pub imu_noise: Option<S<f64>>,
     pub imu_bias: Option<S<f64>>,
     pub imu_seed: Option<S<i64>>,
+    pub drift: Option<S<RawDrift>>,
+}
+
+/// `sim.drift = { ... }`: every key of every kind; the validation refuses those of another kind.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawDrift {
+    pub kind: S<String>,
+    pub wn: Option<S<f64>>,
+    pub zeta: Option<S<f64>>,
+    pub start_s: Option<S<f64>>,
+    pub over_s: Option<S<f64>>,
+    pub at_s: Option<S<f64>>,
+    pub wn_rms: Option<S<f64>>,
+    pub zeta_rms: Option<S<f64>>,
+    pub tau_s: Option<S<f64>>,
+    pub seed: Option<S<i64>>,
 }
 
 /// A simulated link: `{ mass, length }`.

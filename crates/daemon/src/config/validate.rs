@@ -15,12 +15,13 @@ use serde::Deserialize as _;
 use toml::de::DeTable;
 
 use super::overrides::{Override, Overrides};
-use super::raw::{RawConfig, RawJoint, RawNote, RawShaper, S};
+use super::raw::{RawConfig, RawDrift, RawJoint, RawNote, RawShaper, S};
 use super::shaping::{design, ParamError};
 use super::{
-    BusConfig, BusPort, Config, ConfigError, Decimation, FastSyncRead, FoxgloveConfig, IpRange,
-    Joint, JointIndex, LogConfig, LoopConfig, MidiNote, Note, OscConfig, SafetyConfig, Settings,
-    ShaperConfig, ShaperSchedule, SimArmLinks, SimConfig, Strike, MAX_JOINTS, SERVO_BAUDS,
+    BusConfig, BusPort, Config, ConfigError, Decimation, DriftConfig, FastSyncRead, FoxgloveConfig,
+    IpRange, Joint, JointIndex, LogConfig, LoopConfig, MidiNote, Note, OscConfig, SafetyConfig,
+    Settings, ShaperConfig, ShaperSchedule, SimArmLinks, SimConfig, Strike, MAX_JOINTS,
+    SERVO_BAUDS,
 };
 use shaper::{Family, ShaperType, DEFAULT_VTOL};
 

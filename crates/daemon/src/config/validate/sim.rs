@@ -102,6 +102,10 @@ impl Ctx<'_> {
             0..=i64::MAX,
             "",
         )?;
+        let drift = match s.and_then(|s| s.drift.as_ref()) {
+            Some(d) => self.drift(d, z)?,
+            None => DriftConfig::None,
+        };
         Ok(SimConfig {
             mount_wn,
             mount_zeta: z,
@@ -111,6 +115,106 @@ impl Ctx<'_> {
             imu_noise,
             imu_bias,
             imu_seed,
+            drift,
+        })
+    }
+
+    /// `sim.drift`, for a mount of damping ratio `zeta0`.
+    fn drift(&self, d: &S<RawDrift>, zeta0: f64) -> Result<DriftConfig> {
+        let (t, d) = (d.span(), d.get_ref());
+        let kind = d.kind.get_ref().as_str();
+        let keys: [(&str, bool); 9] = [
+            ("wn", d.wn.is_some()),
+            ("zeta", d.zeta.is_some()),
+            ("start_s", d.start_s.is_some()),
+            ("over_s", d.over_s.is_some()),
+            ("at_s", d.at_s.is_some()),
+            ("wn_rms", d.wn_rms.is_some()),
+            ("zeta_rms", d.zeta_rms.is_some()),
+            ("tau_s", d.tau_s.is_some()),
+            ("seed", d.seed.is_some()),
+        ];
+        let own: &[&str] = match kind {
+            "ramp" => &["wn", "zeta", "start_s", "over_s"],
+            "step" => &["wn", "zeta", "at_s"],
+            "walk" => &["wn_rms", "zeta_rms", "tau_s", "seed"],
+            other => {
+                return Err(self.err(
+                    d.kind.span(),
+                    format!("sim.drift.kind = \"{other}\" is not a drift: allowed \"ramp\", \"step\", \"walk\""),
+                ))
+            }
+        };
+        if let Some((key, _)) = keys.iter().find(|(k, given)| *given && !own.contains(k)) {
+            return Err(self.err(
+                t,
+                format!(
+                    "sim.drift.{key} is not a key of a {kind} drift, whose keys are {}",
+                    own.join(", ")
+                ),
+            ));
+        }
+        let f = |key: &str,
+                 v: &Option<S<f64>>,
+                 default: Option<f64>,
+                 lo: f64,
+                 hi: f64,
+                 unit: &str|
+         -> Result<f64> {
+            match (v, default) {
+                (Some(v), _) => self.num(
+                    &format!("sim.drift.{key}"),
+                    (*v.get_ref(), v.span()),
+                    lo,
+                    hi,
+                    unit,
+                ),
+                (None, Some(x)) => Ok(x),
+                (None, None) => {
+                    Err(self.err(t.clone(), format!("a {kind} drift needs sim.drift.{key}")))
+                }
+            }
+        };
+        let factors = |wn: &Option<S<f64>>, zeta: &Option<S<f64>>| -> Result<(f64, f64)> {
+            let w = f("wn", wn, Some(1.0), 0.5, 2.0, "")?;
+            let z = f("zeta", zeta, Some(1.0), 0.2, 5.0, "")?;
+            if zeta0 * z >= 1.0 {
+                return Err(self.err(
+                    zeta.as_ref().map_or(t.clone(), |z| z.span()),
+                    format!("sim.drift.zeta = {z} makes the mount's damping ratio {} (sim.mount_zeta {zeta0} times it): it must stay below 1", zeta0 * z),
+                ));
+            }
+            Ok((w, z))
+        };
+        Ok(match kind {
+            "ramp" => {
+                let (wn, zeta) = factors(&d.wn, &d.zeta)?;
+                DriftConfig::Ramp {
+                    wn,
+                    zeta,
+                    start_s: f("start_s", &d.start_s, Some(0.0), 0.0, 1e6, " s")?,
+                    over_s: f("over_s", &d.over_s, None, 1e-3, 1e6, " s")?,
+                }
+            }
+            "step" => {
+                let (wn, zeta) = factors(&d.wn, &d.zeta)?;
+                DriftConfig::Step {
+                    wn,
+                    zeta,
+                    at_s: f("at_s", &d.at_s, None, 0.0, 1e6, " s")?,
+                }
+            }
+            _ => DriftConfig::Walk {
+                wn_rms: f("wn_rms", &d.wn_rms, Some(0.05), 0.0, 0.5, "")?,
+                zeta_rms: f("zeta_rms", &d.zeta_rms, Some(0.0), 0.0, 1.0, "")?,
+                tau_s: f("tau_s", &d.tau_s, Some(600.0), 1.0, 1e6, " s")?,
+                seed: self.int(
+                    "sim.drift.seed",
+                    or_default(&d.seed.clone(), 1, &t),
+                    0..=i64::MAX,
+                    "",
+                )?,
+            },
         })
     }
 }
