@@ -44,6 +44,19 @@ fn record_and_fit(d: SimDaemon) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
 }
 
+/// The fit `v` is the mount (`wn`, `zeta`) within 1 % of wn and 10 % of zeta.
+fn fitted_within(v: &serde_json::Value, wn: f64, zeta: f64) {
+    let (got_wn, got_zeta) = (v["wn"].as_f64().unwrap(), v["zeta"].as_f64().unwrap());
+    assert!(
+        (got_wn / wn - 1.0).abs() <= 0.01,
+        "wn {got_wn} vs {wn}: {v}"
+    );
+    assert!(
+        (got_zeta / zeta - 1.0).abs() <= 0.10,
+        "zeta {got_zeta} vs {zeta}: {v}"
+    );
+}
+
 /// The simulated servos advance over a stall of their thread before they read the goals that
 /// arrived meanwhile, so on a loaded machine a stall longer than the 100 ms default trips their
 /// Bus Watchdog and freezes every later move (measured: a 150 ms stall leaves the register at
@@ -84,14 +97,7 @@ fn five_unshaped_moves_recorded_on_the_sim_recover_the_mounts_forced_model() {
         segments.iter().all(|s| s["experiment"] == "forced"),
         "every move's ringing is a forced segment: {v}"
     );
-    assert!(
-        (got_wn / wn - 1.0).abs() <= 0.01,
-        "wn {got_wn} vs {wn}: {v}"
-    );
-    assert!(
-        (got_zeta / zeta - 1.0).abs() <= 0.10,
-        "zeta {got_zeta} vs {zeta}: {v}"
-    );
+    fitted_within(&v, wn, zeta);
 }
 
 /// A mount drifted before the first move (`sim.drift`, a step at 0 s to 0.85 of its wn and 1.3
@@ -116,12 +122,5 @@ fn a_drifted_mount_is_the_mount_ident_fits() {
         100.0 * (got_wn / wn - 1.0),
         100.0 * (got_zeta / zeta - 1.0)
     );
-    assert!(
-        (got_wn / wn - 1.0).abs() <= 0.01,
-        "wn {got_wn} vs {wn}: {v}"
-    );
-    assert!(
-        (got_zeta / zeta - 1.0).abs() <= 0.10,
-        "zeta {got_zeta} vs {zeta}: {v}"
-    );
+    fitted_within(&v, wn, zeta);
 }

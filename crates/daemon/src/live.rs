@@ -313,8 +313,13 @@ async fn front_door(
     };
     let mut seen = ForeignHosts::default();
     loop {
-        let Ok((mut viewer, peer)) = door.accept().await else {
-            continue;
+        let (mut viewer, peer) = match door.accept().await {
+            Ok(c) => c,
+            // Out of file descriptors, say: wait rather than spin, and try again.
+            Err(_) => {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
         };
         if !allow.iter().any(|r| r.contains(peer.ip())) {
             counters.foreign.fetch_add(1, Ordering::Relaxed);
