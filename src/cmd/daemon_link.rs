@@ -121,14 +121,22 @@ impl DaemonLink {
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped());
-        // SAFETY: prctl is async-signal-safe and touches no memory of the parent. The daemon is
-        // told to stop (SIGTERM: a rest move, a finished log) when the runner dies, so a killed
-        // session leaves no arm running.
+        // SAFETY: prctl and getppid are async-signal-safe and touch no memory of the parent.
+        // The daemon is told to stop (SIGTERM: a rest move, a finished log) when the runner
+        // dies, so a killed session leaves no arm running. A runner killed between the fork
+        // and the prctl would never send it: then the child is already an orphan, and is not
+        // started at all.
+        let runner = std::process::id() as libc::pid_t;
         unsafe {
             use std::os::unix::process::CommandExt;
-            cmd.pre_exec(|| {
+            cmd.pre_exec(move || {
                 if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
                     return Err(std::io::Error::last_os_error());
+                }
+                if libc::getppid() != runner {
+                    return Err(std::io::Error::other(
+                        "the study runner ended while starting it",
+                    ));
                 }
                 Ok(())
             });
