@@ -15,8 +15,8 @@ import json
 import sys
 import time
 
-from dynamixel_sdk import (COMM_SUCCESS, GroupBulkRead, GroupSyncRead, GroupSyncWrite,
-                           PacketHandler, PortHandler)
+from dynamixel_sdk import (COMM_RX_TIMEOUT, COMM_SUCCESS, GroupBulkRead, GroupSyncRead,
+                           GroupSyncWrite, PacketHandler, PortHandler)
 
 # MX-64(2.0) control table (docs/reference.md, *MX-64(2.0) control table*).
 MODEL_NUMBER, ID, TORQUE_ENABLE, HARDWARE_ERROR = 0, 7, 64, 70
@@ -66,14 +66,25 @@ def main():
     for i in IDS:
         sync_read.addParam(i)
     deadline = time.monotonic() + 5.0
+    out["late_replies"] = 0
     while True:
-        check("sync read", sync_read.txRxPacket(), 0, ph)
+        comm = sync_read.txRxPacket()
+        # This read polls until the servos are there: a reply later than the SDK's short
+        # timeout (the simulator's thread held up on a shared machine) is dropped with what
+        # else came, asked again and counted; no reply for the whole 5 s fails.
+        if comm == COMM_RX_TIMEOUT and time.monotonic() < deadline:
+            out["late_replies"] += 1
+            time.sleep(0.05)
+            port.clearPort()
+            continue
+        check("sync read", comm, 0, ph)
         present = {}
         for i in IDS:
             if not sync_read.isAvailable(i, PRESENT_POSITION, 4):
                 sys.exit(f"sync read: no present position of {i}")
             present[i] = sync_read.getData(i, PRESENT_POSITION, 4)
-        if all(abs(present[i] - GOALS[i]) <= 1 for i in IDS) or time.monotonic() > deadline:
+        # Exactly there: the test compares these with the simulator's registers afterwards.
+        if all(present[i] == GOALS[i] for i in IDS) or time.monotonic() > deadline:
             break
         time.sleep(0.05)
     out["sync_read"] = present
