@@ -97,7 +97,7 @@ struct Posted {
 /// What the HTTP side shares.
 struct Server {
     shown: Mutex<Shown>,
-    posted: Mutex<mpsc::Sender<Posted>>,
+    posted: mpsc::Sender<Posted>,
     allow: Vec<IpRange>,
     foreign: Mutex<ForeignHosts>,
 }
@@ -128,7 +128,7 @@ impl WebPage {
                     message: "The session is starting.".into(),
                 },
             }),
-            posted: Mutex::new(tx),
+            posted: tx,
             allow,
             foreign: Mutex::new(ForeignHosts::default()),
         });
@@ -139,6 +139,7 @@ impl WebPage {
             .route("/", get(page))
             .route("/state", get(state))
             .route("/answer", axum::routing::post(answer))
+            .layer(axum::middleware::from_fn_with_state(server.clone(), admit))
             .with_state(server.clone());
         let thread = ServerThread::spawn("study-web", runtime, move |stopped| async move {
             let Ok(listener) = tokio::net::TcpListener::from_std(socket) else {
@@ -336,11 +337,17 @@ fn kind(a: &Answer) -> &'static str {
     }
 }
 
-/// `Some(refusal)` for a host outside the allowed ones (named on stderr the first time).
-fn foreign(server: &Server, peer: SocketAddr) -> Option<Response> {
+/// Every request from a host outside the allowed ones gets 403 (the host named on stderr the
+/// first time); the others go on.
+async fn admit(
+    State(server): State<Arc<Server>>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
     let ip: IpAddr = peer.ip().to_canonical();
     if server.allow.iter().any(|r| r.contains(ip)) {
-        return None;
+        return next.run(request).await;
     }
     let seen = server
         .foreign
@@ -353,16 +360,10 @@ fn foreign(server: &Server, peer: SocketAddr) -> Option<Response> {
     let text = format!(
         "{ip} may not answer this session: the runner admits only the hosts of --web-allow"
     );
-    Some((StatusCode::FORBIDDEN, text).into_response())
+    (StatusCode::FORBIDDEN, text).into_response()
 }
 
-async fn page(
-    State(server): State<Arc<Server>>,
-    ConnectInfo(peer): ConnectInfo<SocketAddr>,
-) -> Response {
-    if let Some(no) = foreign(&server, peer) {
-        return no;
-    }
+async fn page() -> Response {
     (
         [
             (header::CONTENT_TYPE, "text/html; charset=utf-8"),
@@ -373,13 +374,7 @@ async fn page(
         .into_response()
 }
 
-async fn state(
-    State(server): State<Arc<Server>>,
-    ConnectInfo(peer): ConnectInfo<SocketAddr>,
-) -> Response {
-    if let Some(no) = foreign(&server, peer) {
-        return no;
-    }
+async fn state(State(server): State<Arc<Server>>) -> Response {
     let body = {
         let s = server.shown.lock().unwrap_or_else(|e| e.into_inner());
         serde_json::json!({ "seq": s.seq, "asked": s.asked })
@@ -387,14 +382,7 @@ async fn state(
     json(StatusCode::OK, body)
 }
 
-async fn answer(
-    State(server): State<Arc<Server>>,
-    ConnectInfo(peer): ConnectInfo<SocketAddr>,
-    body: axum::body::Bytes,
-) -> Response {
-    if let Some(no) = foreign(&server, peer) {
-        return no;
-    }
+async fn answer(State(server): State<Arc<Server>>, body: axum::body::Bytes) -> Response {
     let idle = matches!(
         server.shown.lock().unwrap_or_else(|e| e.into_inner()).asked,
         Asked::Wait { .. } | Asked::Done
@@ -414,11 +402,7 @@ async fn answer(
         }
     };
     let (verdict, said) = oneshot::channel();
-    let sent = server
-        .posted
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .send(Posted { answer, verdict });
+    let sent = server.posted.send(Posted { answer, verdict });
     if sent.is_err() {
         let why = "the session has ended";
         return json(StatusCode::GONE, serde_json::json!({ "refused": why }));
